@@ -1,0 +1,85 @@
+"""The robot's MJCF: the arm of `models/<robot>/` with the racket attached at its wrist.
+
+This is the one source of truth for the robot. The simulated world (`world.scene`) and the brain's Pinocchio
+model (`robot.model`) both build the arm through `arm_spec`, so the dynamics the controller assumes are the
+dynamics MuJoCo integrates. It sits on the lowest floor with `config` so that both can import it.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from wam_tt.config import RacketConfig
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+
+#: names every arm model provides (DESIGN.md): bodies <prefix>_base, a site <prefix>_wrist where tools attach.
+ARM_PREFIX = {"wam": "wam"}
+
+RACKET_GEOM = "racket"
+RACKET_BODY = "racket"
+RACKET_SITE = "racket_centre"
+
+
+def model_dir(robot: str) -> Path:
+    path = MODELS_DIR / robot
+    if not path.is_dir():
+        raise FileNotFoundError(f"robot model '{robot}' not found under {MODELS_DIR}")
+    return path
+
+
+def rpy_to_quat(rpy: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw about fixed x, y, z to a (w, x, y, z) quaternion: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    quat = np.zeros(4)
+    mujoco.mju_euler2Quat(quat, np.asarray(rpy, dtype=float), "XYZ")
+    return quat
+
+
+def add_racket(wrist_body: mujoco.MjsBody, racket: RacketConfig) -> mujoco.MjsBody:
+    """A round blade with a handle, its centre `racket.offset` along the wrist's last axis (MPI mounting).
+
+    The blade frame has its z axis along the face normal; the handle points back to the wrist. The collision
+    blade is a cylinder `racket.thickness` thick: with speculative contacts no ball crosses it.
+    """
+    half_roll = racket.face_roll / 2
+    body = wrist_body.add_body(name=RACKET_BODY, pos=[0, 0, racket.offset],
+                               quat=[math.cos(half_roll), math.sin(half_roll), 0, 0])
+    half_t = racket.thickness / 2
+    blade = body.add_geom(name=RACKET_GEOM, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                          size=[racket.radius, half_t, 0], mass=racket.blade_mass,
+                          rgba=[0.75, 0.1, 0.1, 1], contype=0, conaffinity=0, group=1)
+    del blade
+    # the black backhand rubber, visual only
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[racket.radius * 0.999, half_t * 0.5, 0],
+                  pos=[0, 0, -half_t * 0.5], rgba=[0.05, 0.05, 0.05, 1], contype=0, conaffinity=0,
+                  group=1, mass=0)
+    if racket.handle_length > 0:
+        # with face_roll = -pi/2 the wrist lies along the blade frame's +y
+        y0 = racket.radius * 0.9
+        body.add_geom(name="racket_handle", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[0, y0, 0, 0, y0 + racket.handle_length, 0], size=[0.014, 0, 0],
+                      mass=racket.handle_mass, rgba=[0.55, 0.38, 0.2, 1], contype=0, conaffinity=0, group=1)
+    body.add_site(name=RACKET_SITE, size=[0.005, 0, 0], group=4)
+    return body
+
+
+def arm_spec(robot: str = "wam", racket: RacketConfig | None = None) -> mujoco.MjSpec:
+    """The arm model (base at the world origin, unmounted) with the racket at its wrist."""
+    spec = mujoco.MjSpec.from_file(str(model_dir(robot) / f"{robot}.xml"))
+    prefix = ARM_PREFIX[robot]
+    wrist_site = spec.site(f"{prefix}_wrist")
+    if wrist_site is None:
+        raise ValueError(f"robot model '{robot}' has no site '{prefix}_wrist' to attach the racket")
+    add_racket(wrist_site.parent, racket or RacketConfig())
+    return spec
+
+
+def joint_names(model: mujoco.MjModel, robot: str = "wam") -> list[str]:
+    """The arm's hinge joints in chain order (from the model, never a constant)."""
+    prefix = ARM_PREFIX[robot]
+    names = [model.joint(i).name for i in range(model.njnt)]
+    return [n for n in names if n.startswith(f"{prefix}_j")]

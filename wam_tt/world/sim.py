@@ -1,0 +1,74 @@
+"""The running world: one MuJoCo model and data, reset to a ball state and arm posture, stepped under torques.
+
+Two doors lead out: `encoders()` gives what the robot may know of itself (joint angles and velocities), and
+`ball_truth()` gives the ball's true state, for the judge, the recorder and the metrics only.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from wam_tt.config import Config
+from wam_tt.world import scene as scene_mod
+from wam_tt.world.launcher import BallState
+
+
+class SimulationError(RuntimeError):
+    """The physics went numerically unstable (MuJoCo warned or produced non-finite values)."""
+
+
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+class World:
+    def __init__(self, cfg: Config, scene: scene_mod.Scene | None = None):
+        self.cfg = cfg
+        self.scene = scene or scene_mod.build(cfg)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.timestep = self.model.opt.timestep
+        s = self.scene
+        self._bq = slice(s.ball_qpos, s.ball_qpos + 7)
+        self._bv = slice(s.ball_dof, s.ball_dof + 6)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, ball: BallState, arm_q: np.ndarray, arm_qd: np.ndarray | None = None) -> None:
+        m, d, s = self.model, self.data, self.scene
+        mujoco.mj_resetData(m, d)
+        d.qpos[s.arm_qpos] = arm_q
+        d.qvel[s.arm_dof] = 0.0 if arm_qd is None else arm_qd
+        self.set_ball(ball)
+        mujoco.mj_forward(m, d)
+
+    def set_ball(self, ball: BallState) -> None:
+        d = self.data
+        d.qpos[self._bq] = np.concatenate([ball.pos, [1.0, 0.0, 0.0, 0.0]])
+        # a free joint's angular velocity is in the body frame; with the identity orientation it equals world
+        d.qvel[self._bv] = np.concatenate([ball.vel, ball.spin])
+
+    def step(self, torque: np.ndarray, n: int = 1) -> None:
+        d = self.data
+        d.ctrl[self.scene.arm_actuators] = torque
+        for _ in range(n):
+            mujoco.mj_step(self.model, d)
+        if any(d.warning[w].number for w in _UNSTABLE) or not np.isfinite(d.qacc).all():
+            raise SimulationError(f"simulation unstable at t = {d.time:.4f} s")
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.scene
+        return self.data.qpos[s.arm_qpos].copy(), self.data.qvel[s.arm_dof].copy()
+
+    def ball_truth(self) -> BallState:
+        """Ground truth of the ball: never to be passed to the robot's brain."""
+        d, s = self.data, self.scene
+        xmat = d.xmat[s.ball_body].reshape(3, 3)
+        return BallState(pos=d.xpos[s.ball_body].copy(), vel=d.qvel[self._bv][:3].copy(),
+                         spin=xmat @ d.qvel[self._bv][3:])
+
+    def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        site = self.data.site(name)
+        return site.xpos.copy(), site.xmat.reshape(3, 3).copy()
