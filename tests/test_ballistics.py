@@ -1,0 +1,431 @@
+"""Tests of wam_tt.ballistics against closed forms and conservation laws, not against its own output."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from wam_tt import ballistics as bl
+from wam_tt.ballistics import BallModel
+
+MODEL = BallModel()
+VACUUM = BallModel(drag_k=0.0, magnus=0.0)
+G = 9.81
+
+
+def vacuum_state(p0, v0, t, g=G):
+    p0, v0 = np.asarray(p0, float), np.asarray(v0, float)
+    down = np.array([0.0, 0.0, g])
+    return p0 + v0 * t - 0.5 * down * t**2, v0 - down * t
+
+
+def angular_momentum_about_contact(vel, spin, model):
+    """L = I ω + m (r ẑ) × v: the centre sits r above the contact point."""
+    arm = np.array([0.0, 0.0, model.radius])
+    return model.inertia * np.asarray(spin) + model.mass * np.cross(arm, vel)
+
+
+# ---------------------------------------------------------------------------------------------------- model
+
+
+def test_defaults_and_derived_quantities():
+    assert MODEL.inertia == pytest.approx(7.2e-7, rel=1e-12)
+    assert MODEL.contact_height == pytest.approx(0.78)
+    assert MODEL.effective_gravity == G
+    floating = BallModel(buoyancy=True)
+    volume = 4 / 3 * math.pi * 0.02**3
+    assert floating.effective_gravity == pytest.approx(G * (1 - 1.2 * volume / 0.0027), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("radius", 0.0),
+        ("radius", -0.02),
+        ("mass", 0.0),
+        ("drag_k", -0.1),
+        ("magnus", -0.001),
+        ("gravity", -9.81),
+        ("air_density", -1.0),
+        ("table_friction", -0.2),
+        ("table_cor", 0.0),
+        ("table_cor", 1.0),
+        ("table_cor", 1.2),
+        ("racket_cor", -0.5),
+        ("racket_cor", 1.0),
+        ("table_length", 0.0),
+        ("table_width", -1.0),
+        ("radius", float("nan")),
+        ("drag_k", float("inf")),
+        ("mass", "heavy"),
+        ("buoyancy", "yes"),
+    ],
+)
+def test_invalid_parameters_raise_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        BallModel(**{field: value})
+
+
+def test_model_is_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        MODEL.radius = 0.03
+
+
+# ---------------------------------------------------------------------------------------------------- flight
+
+
+def test_acceleration_vectorised_and_at_rest_is_gravity():
+    rng = np.random.default_rng(0)
+    vel = rng.normal(size=(4, 5, 3)) * 5
+    spin = rng.normal(size=(4, 5, 3)) * 100
+    acc = bl.acceleration(vel, spin, MODEL)
+    assert acc.shape == (4, 5, 3)
+    v, w = vel[2, 3], spin[2, 3]
+    expected = np.array([0, 0, -G]) - 0.134 * np.linalg.norm(v) * v + 0.0076 * np.cross(w, v)
+    np.testing.assert_allclose(acc[2, 3], expected, rtol=1e-12)
+    np.testing.assert_allclose(bl.acceleration([0, 0, 0], [10, 20, 30], MODEL), [0, 0, -G])
+
+
+def test_vacuum_parabola_all_integrators():
+    p0, v0, w = [0.1, -1.0, 1.0], [0.5, 4.0, 2.0], [30.0, -20.0, 10.0]  # spin is inert without Magnus
+    t = 0.73
+    p_exact, v_exact = vacuum_state(p0, v0, t)
+    p, v = bl.fly(p0, v0, w, t, VACUUM, dt=0.05)  # RK4 is exact on a quadratic
+    np.testing.assert_allclose(p, p_exact, atol=1e-12)
+    np.testing.assert_allclose(v, v_exact, atol=1e-12)
+    traj = bl.propagate(p0, v0, w, t, VACUUM, dt=0.05, bounce=False)
+    np.testing.assert_allclose(traj.positions[-1], p_exact, atol=1e-12)
+    times = np.array([0.0, 0.1, 0.35, 0.35, t])
+    ps, vs = bl.flight_trajectory(p0, v0, w, times, VACUUM, dt=0.05)
+    for i, ti in enumerate(times):
+        pe, ve = vacuum_state(p0, v0, ti)
+        np.testing.assert_allclose(ps[i], pe, atol=1e-12)
+        np.testing.assert_allclose(vs[i], ve, atol=1e-12)
+
+
+def test_fly_vectorised_over_a_batch_matches_single_balls():
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(6, 3))
+    v = rng.normal(size=(6, 3)) * 5
+    w = rng.normal(size=(6, 3)) * 100
+    pb, _ = bl.fly(p, v, w, 0.4, MODEL, dt=0.01)
+    for i in range(6):
+        pi, _ = bl.fly(p[i], v[i], w[i], 0.4, MODEL, dt=0.01)
+        np.testing.assert_allclose(pb[i], pi, rtol=1e-13, atol=1e-13)
+        ps, _, _, _ = bl.propagate_state(p[i], v[i], w[i], 0.4, MODEL, dt=0.01, bounce=False)
+        np.testing.assert_allclose(ps, pi, rtol=1e-12, atol=1e-12)  # float path = numpy path
+    ps, vs = bl.flight_trajectory(p, v, w, [0.1, 0.4], MODEL, dt=0.01)
+    assert ps.shape == vs.shape == (2, 6, 3)
+
+
+def test_terminal_velocity_and_closed_form_fall():
+    model = BallModel(magnus=0.0)
+    k = model.drag_k
+    vt = math.sqrt(G / k)
+    rate = math.sqrt(G * k)
+    times = np.array([0.3, 1.0, 2.0, 20.0])
+    ps, vs = bl.flight_trajectory([0, 0, 100.0], [0, 0, 0], [0, 0, 0], times, model, dt=0.01)
+    np.testing.assert_allclose(vs[:, 2], -vt * np.tanh(rate * times), rtol=1e-8)
+    np.testing.assert_allclose(ps[:, 2], 100.0 - np.log(np.cosh(rate * times)) / k, rtol=1e-8)
+    assert vs[-1, 2] == pytest.approx(-vt, rel=1e-10)
+    np.testing.assert_allclose(vs[:, :2], 0.0, atol=1e-15)
+
+
+def test_drag_only_horizontal_closed_form():
+    model = BallModel(gravity=0.0, magnus=0.0)
+    k, v0 = model.drag_k, 12.0
+    direction = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])  # norm, not per-axis drag
+    times = np.linspace(0.0, 1.5, 7)
+    ps, vs = bl.flight_trajectory([0, 0, 0], v0 * direction, [0, 0, 0], times, model, dt=0.005)
+    speed = v0 / (1 + k * v0 * times)
+    dist = np.log(1 + k * v0 * times) / k
+    np.testing.assert_allclose(vs, speed[:, None] * direction, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ps, dist[:, None] * direction, rtol=1e-9, atol=1e-12)
+
+
+def test_magnus_only_is_a_uniform_circle():
+    # a = C_M ω × v with ω ⊥ v turns v at the constant rate C_M |ω|: a circle of radius |v| / (C_M |ω|).
+    model = BallModel(gravity=0.0, drag_k=0.0)
+    w, speed, t = 200.0, 5.0, 0.9
+    rate = model.magnus * w
+    p, v = bl.fly([0, 0, 1.0], [speed, 0, 0], [0, 0, w], t, model, dt=0.005)
+    theta = rate * t
+    np.testing.assert_allclose(v, speed * np.array([np.cos(theta), np.sin(theta), 0]), atol=1e-9)
+    radius = speed / rate
+    np.testing.assert_allclose(p, [radius * np.sin(theta), radius * (1 - np.cos(theta)), 1.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("heading", [0.0, 1.0, 2.5, -2.0])
+def test_magnus_direction_topspin_dips_backspin_lifts(heading):
+    v = 6.0 * np.array([math.cos(heading), math.sin(heading), 0.0])
+    topspin = 100.0 * np.cross([0, 0, 1.0], v / 6.0)  # the top of the ball moves forward
+    a_top = bl.acceleration(v, topspin, MODEL) - bl.acceleration(v, [0, 0, 0], MODEL)
+    np.testing.assert_allclose(a_top, [0, 0, -MODEL.magnus * 100 * 6], atol=1e-12)
+    a_back = bl.acceleration(v, -topspin, MODEL) - bl.acceleration(v, [0, 0, 0], MODEL)
+    assert a_back[2] == pytest.approx(MODEL.magnus * 600)
+    z_top = bl.fly([0, 0, 1.0], v, topspin, 0.3, MODEL)[0][2]
+    z_flat = bl.fly([0, 0, 1.0], v, [0, 0, 0], 0.3, MODEL)[0][2]
+    assert z_top < z_flat - 0.01
+
+
+def test_sidespin_about_vertical_curves_sideways():
+    # ω = +ω ẑ on a ball flying +y: ω × v = -ω v x̂.
+    a = bl.acceleration([0, 5.0, 0], [0, 0, 50.0], MODEL) - bl.acceleration([0, 5.0, 0], [0, 0, 0], MODEL)
+    np.testing.assert_allclose(a, [-MODEL.magnus * 250, 0, 0], atol=1e-12)
+
+
+def test_rk4_fourth_order_convergence():
+    model = BallModel(magnus=0.02)  # strong Magnus and drag so that the truncation error is visible
+    p0, v0, w = [0, 0, 1.0], [3.0, 10.0, 4.0], [-300.0, 100.0, 200.0]
+    t = 1.0
+    p_ref, v_ref = bl.fly(p0, v0, w, t, model, dt=1 / 320)
+    errors = []
+    for n in (10, 20, 40):
+        p, v = bl.fly(p0, v0, w, t, model, dt=t / n)
+        errors.append(np.linalg.norm(np.concatenate([p - p_ref, v - v_ref])))
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert errors[-1] > 1e-11  # above round-off, so the ratio measures truncation
+    np.testing.assert_allclose(ratios, 16.0, rtol=0.15)
+
+
+def test_flight_argument_checks():
+    with pytest.raises(ValueError, match="dt"):
+        bl.fly([0, 0, 1], [1, 0, 0], [0, 0, 0], 0.5, MODEL, dt=0.0)
+    with pytest.raises(ValueError, match="duration"):
+        bl.fly([0, 0, 1], [1, 0, 0], [0, 0, 0], -0.5, MODEL)
+    with pytest.raises(ValueError, match="times"):
+        bl.flight_trajectory([0, 0, 1], [1, 0, 0], [0, 0, 0], [0.2, 0.1], MODEL)
+    with pytest.raises(ValueError, match="vel"):
+        bl.propagate([0, 0, 1], [1, 0], [0, 0, 0], 0.5, MODEL)
+    with pytest.raises(ValueError, match="spin"):
+        bl.propagate([0, 0, 1], [1, 0, 0], [0, np.nan, 0], 0.5, MODEL)
+
+
+# ---------------------------------------------------------------------------------------------------- bounce
+
+
+def test_bounce_normal_cor_and_vertical_drop():
+    vel = np.array([[0.0, 0.0, -3.0], [1.0, -4.0, -2.0], [0.3, 5.0, -6.0]])
+    spin = np.array([[0.0, 0.0, 0.0], [50.0, 20.0, -30.0], [-100.0, 0.0, 80.0]])
+    v_out, w_out = bl.table_bounce(vel, spin, MODEL)
+    np.testing.assert_allclose(v_out[:, 2], -0.88 * vel[:, 2])
+    np.testing.assert_allclose(w_out[:, 2], spin[:, 2])  # spin about the normal is kept
+    np.testing.assert_allclose(v_out[0], [0, 0, 0.88 * 3.0])
+    np.testing.assert_allclose(w_out[0], [0, 0, 0])
+
+
+def test_rolling_bounce_stops_slip_and_conserves_angular_momentum():
+    model = BallModel(table_friction=0.5)
+    vel, spin = np.array([0.4, 1.5, -4.0]), np.array([-10.0, 20.0, 40.0])
+    r = model.radius
+    slip = np.hypot(vel[0] - r * spin[1], vel[1] + r * spin[0])
+    assert 0.5 * 1.88 * 4.0 > 0.4 * slip  # friction can stop the slip: rolling
+    v_out, w_out = bl.table_bounce(vel, spin, model)
+    np.testing.assert_allclose([v_out[0] - r * w_out[1], v_out[1] + r * w_out[0]], 0.0, atol=1e-12)
+    L0 = angular_momentum_about_contact(vel, spin, model)
+    np.testing.assert_allclose(angular_momentum_about_contact(v_out, w_out, model), L0, rtol=1e-12)
+    # Rolling + conservation fix the outcome: L_y = I ω_y + m r v_x = (k + 1) m r v_x when v_x = r ω_y.
+    k = 2 / 3
+    expected_vx = L0[1] / ((1 + k) * model.mass * r)
+    expected_vy = -L0[0] / ((1 + k) * model.mass * r)
+    np.testing.assert_allclose(v_out[:2], [expected_vx, expected_vy], rtol=1e-12)
+
+
+def test_sliding_bounce_changes_tangential_velocity_by_coulomb_impulse():
+    vel, spin = np.array([1.0, 5.0, -2.0]), np.array([-150.0, 30.0, 10.0])  # strong topspin: fast slip
+    r, e, mu = MODEL.radius, MODEL.table_cor, MODEL.table_friction
+    slip = np.array([vel[0] - r * spin[1], vel[1] + r * spin[0]])
+    assert mu * (1 + e) * 2.0 < 0.4 * np.linalg.norm(slip)  # sliding
+    v_out, w_out = bl.table_bounce(vel, spin, MODEL)
+    dv = v_out[:2] - vel[:2]
+    assert np.linalg.norm(dv) == pytest.approx(mu * (1 + e) * 2.0, rel=1e-12)
+    np.testing.assert_allclose(dv / np.linalg.norm(dv), -slip / np.linalg.norm(slip), rtol=1e-12)
+    np.testing.assert_allclose(angular_momentum_about_contact(v_out, w_out, MODEL),
+                               angular_momentum_about_contact(vel, spin, MODEL), rtol=1e-12)
+    slip_out = np.array([v_out[0] - r * w_out[1], v_out[1] + r * w_out[0]])
+    assert 0 < slip_out @ slip  # still slipping the same way, less
+
+
+def test_bounce_threshold_is_continuous():
+    vel, spin = np.array([0.5, 3.0, -2.5]), np.array([-40.0, 10.0, 0.0])
+    r, e = MODEL.radius, MODEL.table_cor
+    slip = math.hypot(vel[0] - r * spin[1], vel[1] + r * spin[0])
+    mu_star = 0.4 * slip / ((1 + e) * 2.5)
+    below = bl.table_bounce(vel, spin, BallModel(table_friction=mu_star * (1 - 1e-9)))
+    above = bl.table_bounce(vel, spin, BallModel(table_friction=mu_star * (1 + 1e-9)))
+    np.testing.assert_allclose(below[0], above[0], atol=1e-8)
+    np.testing.assert_allclose(below[1], above[1], atol=1e-6)
+
+
+def test_bounce_never_gains_energy_and_conserves_angular_momentum():
+    rng = np.random.default_rng(2)
+    vel = rng.normal(size=(200, 3)) * 4
+    vel[:, 2] = -np.abs(vel[:, 2]) - 0.1
+    spin = rng.normal(size=(200, 3)) * 150
+    v_out, w_out = bl.table_bounce(vel, spin, MODEL)
+    energy = 0.5 * MODEL.mass * np.sum(vel**2, -1) + 0.5 * MODEL.inertia * np.sum(spin**2, -1)
+    energy_out = 0.5 * MODEL.mass * np.sum(v_out**2, -1) + 0.5 * MODEL.inertia * np.sum(w_out**2, -1)
+    assert np.all(energy_out < energy)
+    L0 = angular_momentum_about_contact(vel, spin, MODEL)
+    np.testing.assert_allclose(angular_momentum_about_contact(v_out, w_out, MODEL), L0, rtol=1e-10, atol=1e-14)
+
+
+def test_frictionless_bounce_keeps_tangential_velocity():
+    v_out, w_out = bl.table_bounce([1.0, -3.0, -2.0], [10.0, 20.0, 30.0], BallModel(table_friction=0.0))
+    np.testing.assert_allclose(v_out, [1.0, -3.0, 1.76])
+    np.testing.assert_allclose(w_out, [10.0, 20.0, 30.0])
+
+
+# ---------------------------------------------------------------------------------------------------- propagate
+
+
+def vacuum_contact_time(z0, vz0, model, g=G):
+    drop = z0 - model.contact_height
+    return (vz0 + math.sqrt(vz0**2 + 2 * g * drop)) / g
+
+
+def test_propagate_locates_the_bounce_in_vacuum():
+    model = BallModel(drag_k=0.0, magnus=0.0, table_friction=0.0)
+    p0, v0, w = np.array([0.2, 1.0, 1.1]), np.array([-0.1, -3.0, 0.7]), np.zeros(3)
+    t_c = vacuum_contact_time(p0[2], v0[2], model)
+    traj = bl.propagate(p0, v0, w, 0.6, model, dt=0.02)  # a coarse step: the contact is inside one
+    assert len(traj.bounces) == 1
+    event = traj.bounces[0]
+    assert abs(event.time - t_c) < 1e-4
+    assert event.time == pytest.approx(t_c, abs=1e-9)
+    p_c, v_c = vacuum_state(p0, v0, t_c)
+    np.testing.assert_allclose(event.position, p_c, atol=1e-9)
+    np.testing.assert_allclose(event.velocity_in, v_c, atol=1e-9)
+    # Frictionless: afterwards another parabola from the contact with v_z reversed and scaled by e.
+    v_after = v_c * [1, 1, -model.table_cor]
+    np.testing.assert_allclose(event.velocity_out, v_after, atol=1e-9)
+    p_end, v_end = vacuum_state(p_c, v_after, 0.6 - t_c)
+    np.testing.assert_allclose(traj.positions[-1], p_end, atol=1e-9)
+    np.testing.assert_allclose(traj.velocities[-1], v_end, atol=1e-9)
+    assert traj.times.shape == (31,) and traj.positions.shape == traj.spins.shape == (31, 3)
+    np.testing.assert_allclose(np.diff(traj.times), 0.02)
+    assert np.all(traj.positions[:, 2] >= model.contact_height - 1e-12)
+
+
+def test_propagate_bounce_applies_the_impact_model_and_changes_spin():
+    p0, v0, w0 = [0.0, 1.0, 1.0], [0.0, -4.0, 0.0], [-80.0, 0.0, 20.0]
+    traj = bl.propagate(p0, v0, w0, 0.5, MODEL, dt=0.01)
+    assert len(traj.bounces) == 1
+    event = traj.bounces[0]
+    v_out, w_out = bl.table_bounce(event.velocity_in, w0, MODEL)
+    np.testing.assert_allclose(event.velocity_out, v_out, rtol=1e-12)
+    np.testing.assert_allclose(traj.spins[-1], w_out, rtol=1e-12)
+    np.testing.assert_allclose(traj.spins[0], w0)
+    p, _, _, bounces = bl.propagate_state(p0, v0, w0, 0.5, MODEL, dt=0.01)
+    np.testing.assert_allclose(p, traj.positions[-1], rtol=1e-12)
+    assert len(bounces) == 1
+
+
+def test_ball_off_the_table_does_not_bounce():
+    p0 = [1.0, 0.0, 1.0]  # beyond the side edge (|x| > 0.7625)
+    traj = bl.propagate(p0, [0.0, 0.0, 0.0], [0, 0, 0], 0.6, VACUUM, dt=0.02)
+    assert traj.bounces == []
+    assert traj.positions[-1, 2] == pytest.approx(1.0 - 0.5 * G * 0.36)  # keeps falling: no floor
+    traj = bl.propagate([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0, 0, 0], 0.6, VACUUM, dt=0.02, bounce=False)
+    assert traj.bounces == []
+
+
+def test_ball_starting_slightly_inside_the_table_moving_down_bounces_at_once():
+    model = BallModel(drag_k=0.0, magnus=0.0, table_friction=0.0)
+    traj = bl.propagate([0.0, 0.5, 0.779], [0.0, 0.0, -2.0], [0, 0, 0], 0.1, model, dt=0.02)
+    assert len(traj.bounces) == 1 and traj.bounces[0].time == 0.0
+    np.testing.assert_allclose(traj.velocities[1], [0, 0, 0.88 * 2.0 - G * 0.02], atol=1e-12)
+    # Just bounced (on the table, moving up) and centre below the table top (under it): no bounce.
+    assert bl.propagate([0.0, 0.5, 0.78], [0.0, 0.0, 0.5], [0, 0, 0], 0.05, model).bounces == []
+    assert bl.propagate([0.0, 0.5, 0.70], [0.0, 0.0, -1.0], [0, 0, 0], 0.05, model).bounces == []
+
+
+def test_propagate_bounce_time_independent_of_step():
+    p0, v0, w0 = [0.1, 1.2, 1.0], [0.2, -5.5, 0.5], [-54.0, 10.0, 5.0]
+    times = [bl.propagate(p0, v0, w0, 0.5, MODEL, dt=dt).bounces[0].time for dt in (0.001, 0.02, 0.05)]
+    np.testing.assert_allclose(times, times[0], atol=1e-7)
+
+
+# ---------------------------------------------------------------------------------------------------- plane
+
+
+def test_plane_crossing_vacuum_without_bounce():
+    p0, v0 = np.array([0.1, 1.5, 1.2]), np.array([0.3, -6.0, 1.0])
+    hit = bl.plane_crossing(p0, v0, [0, 0, 0], VACUUM, plane_y=-0.5, dt=0.02)
+    t = 2.0 / 6.0
+    p, v = vacuum_state(p0, v0, t)
+    assert hit.time == pytest.approx(t, abs=1e-12)
+    np.testing.assert_allclose(hit.position, p, atol=1e-10)
+    np.testing.assert_allclose(hit.velocity, v, atol=1e-10)
+    assert hit.n_bounces == 0 and hit.bounces == []
+
+
+def test_plane_crossing_vacuum_after_one_bounce():
+    model = BallModel(drag_k=0.0, magnus=0.0, table_friction=0.0)
+    p0, v0 = np.array([0.0, 1.2, 1.0]), np.array([0.0, -6.0, 0.0])
+    plane_y = -1.6
+    hit = bl.plane_crossing(p0, v0, [0, 0, 0], model, plane_y, dt=0.02)
+    t_c = vacuum_contact_time(1.0, 0.0, model)
+    t = (1.2 - plane_y) / 6.0
+    p_c, v_c = vacuum_state(p0, v0, t_c)
+    p, v = vacuum_state(p_c, v_c * [1, 1, -model.table_cor], t - t_c)
+    assert hit.n_bounces == 1
+    assert hit.bounces[0].time == pytest.approx(t_c, abs=1e-10)
+    assert hit.time == pytest.approx(t, abs=1e-10)
+    np.testing.assert_allclose(hit.position, p, atol=1e-9)
+    np.testing.assert_allclose(hit.velocity, v, atol=1e-9)
+    # Without the table the ball is below the table top by then.
+    hit = bl.plane_crossing(p0, v0, [0, 0, 0], model, plane_y, dt=0.02, bounce=False)
+    assert hit.n_bounces == 0 and hit.position[2] < 0.76
+
+
+def test_plane_crossing_direction_and_timeout():
+    p0, v0 = [0.0, 0.0, 1.2], [0.0, 3.0, 2.0]
+    assert bl.plane_crossing(p0, v0, [0, 0, 0], MODEL, plane_y=1.0, direction=-1) is None  # moving away
+    hit = bl.plane_crossing(p0, v0, [0, 0, 0], VACUUM, plane_y=1.0, direction=+1)
+    assert hit.time == pytest.approx(1.0 / 3.0, abs=1e-12)
+    assert bl.plane_crossing(p0, v0, [0, 0, 0], VACUUM, plane_y=1.0, direction=+1, max_time=0.3) is None
+    assert bl.plane_crossing(p0, v0, [0, 0, 0], VACUUM, plane_y=0.0, direction=+1) is None  # starts on it
+    with pytest.raises(ValueError, match="direction"):
+        bl.plane_crossing(p0, v0, [0, 0, 0], MODEL, plane_y=1.0, direction=0)
+
+
+def test_plane_crossing_matches_a_fine_step_with_spin():
+    p0, v0, w0 = [0.0, 1.0, 0.9], [0.3, -5.0, 1.2], [150.0, -20.0, 100.0]
+    coarse = bl.plane_crossing(p0, v0, w0, MODEL, -1.6)
+    fine = bl.plane_crossing(p0, v0, w0, MODEL, -1.6, dt=1e-3)
+    assert coarse.n_bounces == fine.n_bounces == 2
+    assert coarse.time == pytest.approx(fine.time, abs=1e-6)
+    np.testing.assert_allclose(coarse.position, fine.position, atol=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------------- racket
+
+
+def test_mirror_law_racket_at_rest():
+    v = np.array([0.0, -5.0, 0.0])
+    out = bl.racket_rebound(v, np.zeros(3), [0.0, 1.0, 0.0], 0.78)
+    np.testing.assert_allclose(out, -0.78 * v)
+    # Oblique: the tangential part passes, the normal part reverses and shrinks by ε; normal sign is irrelevant.
+    out = bl.racket_rebound([2.0, -5.0, 1.0], np.zeros(3), [0.0, -2.0, 0.0], 0.78)
+    np.testing.assert_allclose(out, [2.0, 3.9, 1.0])
+
+
+def test_mirror_law_moving_racket_normal_incidence():
+    # Along n: O = (1+ε) V − ε I, the restitution law in the racket frame.
+    out = bl.racket_rebound([0, -5.0, 0], [0, 2.0, 0], [0, 1.0, 0], 0.78)
+    np.testing.assert_allclose(out, [0, 1.78 * 2.0 + 0.78 * 5.0, 0])
+
+
+def test_inverse_mirror_law_round_trip():
+    rng = np.random.default_rng(3)
+    v_in = rng.normal(size=(50, 3)) * 5
+    v_out = rng.normal(size=(50, 3)) * 5
+    normal, racket_vel = bl.racket_for_outgoing(v_in, v_out, 0.78)
+    assert normal.shape == racket_vel.shape == (50, 3)
+    np.testing.assert_allclose(np.linalg.norm(normal, axis=-1), 1.0)
+    np.testing.assert_allclose(np.cross(normal, racket_vel), 0.0, atol=1e-12)  # racket moves along n
+    np.testing.assert_allclose(bl.racket_rebound(v_in, racket_vel, normal, 0.78), v_out, atol=1e-12)
+    with pytest.raises(ValueError):
+        bl.racket_for_outgoing([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 0.78)

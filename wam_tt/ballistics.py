@@ -1,0 +1,566 @@
+"""Analytic table-tennis ball model: flight with drag and Magnus, table bounce, racket rebound.
+
+World frame (DESIGN.md): origin on the floor under the table centre, x across the table, y along it (+y toward
+the opponent), z up; SI units; arrays time-first. Constants and their sources: reference/ball.md.
+
+Flight, with the spin ω constant (its decay is ≈ 0.5 %/s, negligible over one flight)::
+
+    a = -g_eff ẑ - k ‖v‖ v + C_M (ω × v)
+
+Two integrators share the same fixed-step RK4 scheme:
+
+* numpy, vectorised over leading dimensions (``rk4_step``, ``fly``, ``flight_trajectory``): batches, no table;
+* plain Python floats for one ball (``propagate``, ``propagate_state``, ``plane_crossing``): with table bounces
+  located inside a step, cheap enough for the ball filter's per-frame predictions (scripts/bench_ballistics.py).
+
+What is left out, on purpose: the net (the judge and planner handle it), the table edges (a bounce needs the
+centre over the table top), the floor (a ball that misses the table flies on in free flight below the table
+plane, through the floor, until the requested duration ends — trajectories keep their fixed time grid), and
+rolling: a step holds at most one bounce, so a ball whose rebound is too weak to clear the rest of the step
+(v_z⁺ ≲ g dt / 2, i.e. dropped from a few millimetres) sinks through the table. A backspin ball lifted faster
+than g that grazes the table plane and comes back up inside one step (dipping ≲ (a_lift − g) dt²/8, a few mm at
+most at the default step) is not seen either; a bounce that grazing would change the ball little.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_DT",
+    "BallModel",
+    "Bounce",
+    "PlaneCrossing",
+    "Trajectory",
+    "acceleration",
+    "flight_trajectory",
+    "fly",
+    "plane_crossing",
+    "propagate",
+    "propagate_state",
+    "racket_for_outgoing",
+    "racket_rebound",
+    "rk4_step",
+    "table_bounce",
+]
+
+# RK4 step of the single-ball paths (scripts/bench_ballistics.py, 0.1 ms RK4 as reference). Error at a hitting
+# plane behind the table, over 200 incoming balls (4-14 m/s, spin up to 300 rad/s, 0-2 bounces):
+#   dt = 20 ms: ≤ 0.7 µm, ~70 µs per 0.5 s prediction;  40 ms: ≤ 11 µm, ~45 µs;  50 ms: ≤ 26 µm.
+# The flight ODE is smooth and the bounces are located inside the step, so the step is set by cost: 40 ms keeps
+# the error 100× under 1 mm and leaves most of the filter's ~100 µs per frame to the update.
+DEFAULT_DT = 0.04
+
+# Event location: Newton on the RK4 sub-step, to this residual in metres.
+_LOCATE_TOL = 1e-10
+_LOCATE_MAX_ITER = 40
+
+
+@dataclass(frozen=True)
+class BallModel:
+    """Ball, table and racket constants (reference/ball.md). All SI, ω in rad/s."""
+
+    radius: float = 0.02
+    mass: float = 0.0027
+    drag_k: float = 0.134  # 1/m; a_drag = -k |v| v, k = ρ C_D A / (2 m)
+    magnus: float = 0.0076  # C_M; a_M = C_M ω × v
+    gravity: float = 9.81
+    air_density: float = 1.2
+    buoyancy: bool = False  # when True gravity is reduced by ρ_air V / m (as MuJoCo's fluid model does)
+    table_height: float = 0.76
+    table_length: float = 2.74
+    table_width: float = 1.525
+    table_cor: float = 0.88
+    table_friction: float = 0.2  # Coulomb μ, ball on table
+    racket_cor: float = 0.78
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "buoyancy":
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ValueError(f"BallModel.buoyancy must be a bool, got {value!r}")
+                continue
+            # ValueError, not TypeError: the config layer reports every bad field the same way.
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"BallModel.{f.name} must be a number, got {value!r}")  # noqa: TRY004
+            if not math.isfinite(value):
+                raise ValueError(f"BallModel.{f.name} must be finite, got {value!r}")
+        for name in ("radius", "mass", "table_length", "table_width"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"BallModel.{name} must be positive, got {getattr(self, name)!r}")
+        # Zero gravity / drag / Magnus are legitimate: they give the closed-form cases the tests check against.
+        for name in ("drag_k", "magnus", "gravity", "air_density", "table_friction", "table_height"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"BallModel.{name} must be non-negative, got {getattr(self, name)!r}")
+        for name in ("table_cor", "racket_cor"):
+            if not 0 < getattr(self, name) < 1:
+                raise ValueError(f"BallModel.{name} must be in (0, 1), got {getattr(self, name)!r}")
+
+    @property
+    def volume(self) -> float:
+        return 4.0 / 3.0 * math.pi * self.radius**3
+
+    @property
+    def inertia(self) -> float:
+        """Thin spherical shell, I = 2/3 m r²."""
+        return 2.0 / 3.0 * self.mass * self.radius**2
+
+    @property
+    def effective_gravity(self) -> float:
+        if self.buoyancy:
+            return self.gravity * (1.0 - self.air_density * self.volume / self.mass)
+        return self.gravity
+
+    @property
+    def contact_height(self) -> float:
+        """Height of the ball centre when it touches the table top."""
+        return self.table_height + self.radius
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Flight, vectorised
+
+
+def acceleration(vel, spin, model: BallModel) -> np.ndarray:
+    """Acceleration (..., 3) of balls with velocity ``vel`` and spin ``spin`` (both broadcast over (..., 3))."""
+    vel = np.asarray(vel, dtype=float)
+    spin = np.asarray(spin, dtype=float)
+    speed = np.linalg.norm(vel, axis=-1, keepdims=True)
+    acc = -model.drag_k * speed * vel + model.magnus * np.cross(spin, vel)
+    acc[..., 2] -= model.effective_gravity
+    return acc
+
+
+def rk4_step(pos, vel, spin, h: float, model: BallModel) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of length ``h`` for (pos, vel), vectorised over leading dimensions.
+
+    Position does not enter the right-hand side, so the position stages collapse to
+    p⁺ = p + h v + h²/6 (a₁ + a₂ + a₃) — the same RK4, fewer operations.
+    """
+    pos = np.asarray(pos, dtype=float)
+    vel = np.asarray(vel, dtype=float)
+    a1 = acceleration(vel, spin, model)
+    a2 = acceleration(vel + 0.5 * h * a1, spin, model)
+    a3 = acceleration(vel + 0.5 * h * a2, spin, model)
+    a4 = acceleration(vel + h * a3, spin, model)
+    new_pos = pos + h * vel + (h * h / 6.0) * (a1 + a2 + a3)
+    new_vel = vel + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return new_pos, new_vel
+
+
+def _n_steps(duration: float, dt: float) -> int:
+    # The 1e-9 keeps a duration that is a multiple of dt (up to rounding) from gaining an extra tiny step.
+    return max(1, math.ceil(duration / dt - 1e-9))
+
+
+def _check_step(dt: float) -> None:
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+
+
+def fly(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT):
+    """Free flight (no table) over ``duration`` in equal RK4 steps of at most ``dt``; vectorised.
+
+    Returns (pos, vel) at ``duration``.
+    """
+    _check_step(dt)
+    if duration < 0:
+        raise ValueError(f"duration must be non-negative, got {duration!r}")
+    pos = np.array(pos, dtype=float)
+    vel = np.array(vel, dtype=float)
+    if duration == 0:
+        return pos, vel
+    n = _n_steps(duration, dt)
+    h = duration / n
+    for _ in range(n):
+        pos, vel = rk4_step(pos, vel, spin, h, model)
+    return pos, vel
+
+
+def flight_trajectory(pos, vel, spin, times, model: BallModel, dt: float = DEFAULT_DT):
+    """Free flight (no table) sampled at ``times`` (1-D, non-decreasing, ≥ 0; t = 0 is the given state).
+
+    Each interval between samples is split into equal RK4 steps of at most ``dt``. Returns positions and
+    velocities of shape (T, ..., 3), time first.
+    """
+    _check_step(dt)
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size == 0:
+        raise ValueError("times must be a non-empty 1-D array")
+    if times[0] < 0 or np.any(np.diff(times) < 0):
+        raise ValueError("times must be non-negative and non-decreasing")
+    p = np.array(pos, dtype=float)
+    v = np.array(vel, dtype=float)
+    shape = np.broadcast_shapes(p.shape, v.shape)
+    positions = np.empty((times.size, *shape))
+    velocities = np.empty((times.size, *shape))
+    t = 0.0
+    for i, t_next in enumerate(times):
+        if t_next > t:
+            p, v = fly(p, v, spin, t_next - t, model, dt)
+            t = t_next
+        positions[i], velocities[i] = p, v
+    return positions, velocities
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Table bounce
+
+
+def table_bounce(vel, spin, model: BallModel) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and spin just after a bounce on the horizontal table top; vectorised over (..., 3).
+
+    Rigid-body impact of a thin shell (I = k m r², k = 2/3) with Coulomb friction μ and normal COR e.
+    The contact point sits at -r ẑ from the centre. An impulse P there changes
+        v⁺ = v⁻ + P/m,      ω⁺ = ω⁻ + (-r ẑ) × P / I  →  Δω_x = r P_y / I,  Δω_y = -r P_x / I,  Δω_z = 0.
+    Normal: P_z = m (1+e) |v_z⁻|, so v_z⁺ = -e v_z⁻.
+    Tangential slip of the contact point, v_T = v_t + ω × (-r ẑ) = (v_x - r ω_y, v_y + r ω_x), changes by
+        Δv_T = P_t/m + r² P_t / I = (P_t/m) (1 + k)/k.
+    Stopping the slip (rolling) needs P_t/m = -k/(1+k) v_T = -(2/5) v_T; Coulomb allows at most
+    ‖P_t‖ ≤ μ P_z, so if μ (1+e) |v_z⁻| < (2/5) ‖v_T‖ the ball slides with P_t/m = -μ (1+e) |v_z⁻| v_T/‖v_T‖.
+    Both cases are Δv_t = -α v_T with α = min(2/5, μ (1+e) |v_z⁻| / ‖v_T‖) (continuous at the threshold), and
+        Δω_x = -α v_Ty / (k r),   Δω_y = α v_Tx / (k r).
+    Spin about the normal is untouched (no torsional friction, as condim 3 in MuJoCo). Every impulse acts at
+    the contact point, so angular momentum about it, I ω + m (r ẑ) × v, is conserved.
+
+    The input is taken as the incoming state; the sign of v_z is not checked (|v_z| is used).
+    """
+    vel = np.asarray(vel, dtype=float)
+    spin = np.asarray(spin, dtype=float)
+    vel, spin = np.broadcast_arrays(vel, spin)
+    r, e, mu, k = model.radius, model.table_cor, model.table_friction, 2.0 / 3.0
+    vz_abs = np.abs(vel[..., 2])
+    slip_x = vel[..., 0] - r * spin[..., 1]
+    slip_y = vel[..., 1] + r * spin[..., 0]
+    slip = np.hypot(slip_x, slip_y)
+    roll = k / (1.0 + k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.where(slip > 0, np.minimum(roll, mu * (1.0 + e) * vz_abs / slip), 0.0)
+    vel_out = np.empty_like(vel)
+    vel_out[..., 0] = vel[..., 0] - alpha * slip_x
+    vel_out[..., 1] = vel[..., 1] - alpha * slip_y
+    vel_out[..., 2] = e * vz_abs
+    spin_out = spin.copy()
+    spin_out[..., 0] -= alpha * slip_y / (k * r)
+    spin_out[..., 1] += alpha * slip_x / (k * r)
+    return vel_out, spin_out
+
+
+def _bounce_scalar(vx, vy, vz, wx, wy, wz, r, e, mu):
+    """Float version of ``table_bounce`` for the single-ball path (same model; see its docstring)."""
+    k = 2.0 / 3.0
+    slip_x = vx - r * wy
+    slip_y = vy + r * wx
+    slip = math.hypot(slip_x, slip_y)
+    vz_abs = abs(vz)
+    alpha = min(0.4, mu * (1.0 + e) * vz_abs / slip) if slip > 0 else 0.0
+    return (
+        (vx - alpha * slip_x, vy - alpha * slip_y, e * vz_abs),
+        (wx - alpha * slip_y / (k * r), wy + alpha * slip_x / (k * r), wz),
+    )
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Racket: mirror law
+
+
+def racket_rebound(ball_vel, racket_vel, normal, cor: float) -> np.ndarray:
+    """Ball velocity after a racket hit: O = I + (1+ε) n nᵀ (V − I); vectorised over (..., 3).
+
+    Tangential friction with the rubber is ignored (the mirror law). ``normal`` is normalised here; its sign
+    does not matter.
+    """
+    ball_vel = np.asarray(ball_vel, dtype=float)
+    racket_vel = np.asarray(racket_vel, dtype=float)
+    n = _unit(np.asarray(normal, dtype=float), "normal")
+    cor = np.asarray(cor, dtype=float)[..., None]
+    closing = np.sum(n * (racket_vel - ball_vel), axis=-1, keepdims=True)
+    return ball_vel + (1.0 + cor) * closing * n
+
+
+def racket_for_outgoing(ball_vel_in, ball_vel_out, cor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Racket normal and velocity that turn ``ball_vel_in`` into ``ball_vel_out`` under the mirror law.
+
+    The mirror law only changes the velocity along n, so n ∥ (v_out − v_in); the normal racket speed then
+    follows from n·O = n·I + (1+ε)(n·V − n·I):  n·V = (n·v_out + ε n·v_in)/(1+ε). The racket velocity
+    returned is that normal component alone (any tangential racket motion is free). Vectorised over (..., 3).
+    """
+    v_in = np.asarray(ball_vel_in, dtype=float)
+    v_out = np.asarray(ball_vel_out, dtype=float)
+    n = _unit(v_out - v_in, "ball_vel_out - ball_vel_in")
+    cor = np.asarray(cor, dtype=float)[..., None]
+    speed = np.sum((v_out + cor * v_in) * n, axis=-1, keepdims=True) / (1.0 + cor)
+    return n, speed * n
+
+
+def _unit(v: np.ndarray, name: str) -> np.ndarray:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    if np.any(norm < 1e-12):
+        raise ValueError(f"{name} has zero length")
+    return v / norm
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Single ball, plain floats: the hot path of the ball filter and the planner
+
+
+class Bounce(NamedTuple):
+    """A table bounce: time from the start of the prediction, ball centre position, velocities around it."""
+
+    time: float
+    position: np.ndarray
+    velocity_in: np.ndarray
+    velocity_out: np.ndarray
+
+
+class Trajectory(NamedTuple):
+    """States on the time grid (T,) / (T, 3), plus the table bounces in between."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    spins: np.ndarray
+    bounces: list[Bounce]
+
+
+class PlaneCrossing(NamedTuple):
+    """First crossing of a plane y = const: time from now, state there, and the bounces before it."""
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+    spin: np.ndarray
+    n_bounces: int
+    bounces: list[Bounce]
+
+
+def _rk4_scalar(s, h, coeffs):
+    """One RK4 step on floats. s = (x, y, z, vx, vy, vz); coeffs = (k, C_M ω, g_eff). Same scheme as ``rk4_step``."""
+    x, y, z, vx, vy, vz = s
+    kd, mx, my, mz, g = coeffs
+    sq = math.sqrt
+
+    c = -kd * sq(vx * vx + vy * vy + vz * vz)
+    a1x = c * vx + my * vz - mz * vy
+    a1y = c * vy + mz * vx - mx * vz
+    a1z = c * vz + mx * vy - my * vx - g
+
+    hh = 0.5 * h
+    ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
+    c = -kd * sq(ux * ux + uy * uy + uz * uz)
+    a2x = c * ux + my * uz - mz * uy
+    a2y = c * uy + mz * ux - mx * uz
+    a2z = c * uz + mx * uy - my * ux - g
+
+    ux, uy, uz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
+    c = -kd * sq(ux * ux + uy * uy + uz * uz)
+    a3x = c * ux + my * uz - mz * uy
+    a3y = c * uy + mz * ux - mx * uz
+    a3z = c * uz + mx * uy - my * ux - g
+
+    ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
+    c = -kd * sq(ux * ux + uy * uy + uz * uz)
+    a4x = c * ux + my * uz - mz * uy
+    a4y = c * uy + mz * ux - mx * uz
+    a4z = c * uz + mx * uy - my * ux - g
+
+    p = h * h / 6.0
+    q = h / 6.0
+    return (
+        x + h * vx + p * (a1x + a2x + a3x),
+        y + h * vy + p * (a1y + a2y + a3y),
+        z + h * vz + p * (a1z + a2z + a3z),
+        vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
+        vy + q * (a1y + 2.0 * (a2y + a3y) + a4y),
+        vz + q * (a1z + 2.0 * (a2z + a3z) + a4z),
+    )
+
+
+def _locate(s0, g0, g1, h, axis, level, coeffs):
+    """Time τ in [0, h] where coordinate ``axis`` reaches ``level``, and the state there.
+
+    g0 and g1, the values of s[axis] - level at 0 and h, bracket the root. Safeguarded Newton whose function is the
+    RK4 sub-step of length τ from s0 itself, so the event state is as accurate as the integration — not an
+    interpolation. Starts from the secant guess; converges in ~2 sub-steps for smooth crossings.
+    """
+    lo, hi = 0.0, h
+    rising = g1 > g0
+    tau = h * g0 / (g0 - g1) if g0 != g1 else 0.5 * h
+    s = s0
+    for _ in range(_LOCATE_MAX_ITER):
+        s = _rk4_scalar(s0, tau, coeffs)
+        g = s[axis] - level
+        if abs(g) < _LOCATE_TOL:
+            break
+        if (g < 0) == rising:
+            lo = tau
+        else:
+            hi = tau
+        rate = s[axis + 3]
+        nxt = tau - g / rate if rate != 0 else -1.0
+        if not lo < nxt < hi:
+            nxt = 0.5 * (lo + hi)  # Newton left the bracket (grazing crossing): bisect instead
+        tau = nxt
+    # Snap the event coordinate onto the level: removes the ≤ 1e-10 m residual so later checks see it exactly.
+    s = (*s[:axis], level, *s[axis + 1 :])
+    return tau, s
+
+
+class _Ball:
+    """Mutable single-ball state for the float path, with its model constants unpacked once."""
+
+    __slots__ = ("bounces", "coeffs", "contact_z", "half_l", "half_w", "model", "s", "t", "w")
+
+    def __init__(self, pos, vel, spin, model: BallModel):
+        self.s = (*_floats3(pos, "pos"), *_floats3(vel, "vel"))
+        self.model = model
+        self.t = 0.0
+        self.bounces: list[Bounce] = []
+        self.contact_z = model.contact_height
+        self.half_w = 0.5 * model.table_width
+        self.half_l = 0.5 * model.table_length
+        self._set_spin(_floats3(spin, "spin"))
+
+    def _set_spin(self, w):
+        self.w = w
+        m = self.model
+        self.coeffs = (m.drag_k, m.magnus * w[0], m.magnus * w[1], m.magnus * w[2], m.effective_gravity)
+
+    def _bounce_in(self, s0, s1, h):
+        """(τ, state at contact) if the ball bottom reaches the table top within this step, else None."""
+        g1 = s1[2] - self.contact_z
+        if g1 > 0:
+            return None
+        g0 = s0[2] - self.contact_z
+        if g0 <= 0:
+            # Starting in contact: a filter estimate a little low at the bounce, moving down, bounces now. Moving
+            # up it has just bounced (the bounced state sits exactly on the table); centre below the top: under it.
+            if s0[5] < 0 and g0 > -self.model.radius and self._over_table(s0):
+                return 0.0, s0
+            return None
+        tau, s = _locate(s0, g0, g1, h, 2, self.contact_z, self.coeffs)
+        return (tau, s) if self._over_table(s) else None
+
+    def _over_table(self, s) -> bool:
+        return abs(s[0]) <= self.half_w and abs(s[1]) <= self.half_l
+
+    def advance(self, h, bounce, plane_y=None, direction=-1):
+        """Advance by h, bouncing on the table. Returns True, stopped at the crossing, if the ball crosses the
+        plane y = plane_y moving in ``direction`` within the step.
+
+        A step holds at most one bounce: the bounced state starts the rest of the step on the table moving up,
+        which the contact test ignores (see the module docstring on rolling).
+        """
+        remaining = h
+        while True:
+            s0 = self.s
+            s1 = _rk4_scalar(s0, remaining, self.coeffs)
+            # Cheap test first: most steps end above the table plane.
+            hit = self._bounce_in(s0, s1, remaining) if bounce and s1[2] <= self.contact_z else None
+            seg_len, seg_end = hit if hit else (remaining, s1)
+            if plane_y is not None:
+                g0 = s0[1] - plane_y
+                g1 = seg_end[1] - plane_y
+                if g0 * direction < 0 <= g1 * direction:
+                    tau, self.s = _locate(s0, g0, g1, seg_len, 1, plane_y, self.coeffs)
+                    self.t += tau
+                    return True
+            if hit is None:
+                self.s = s1
+                self.t += remaining
+                return False
+            self.t += seg_len
+            remaining -= seg_len
+            self._apply_bounce(seg_end)
+            if remaining <= 0:
+                return False
+
+    def _apply_bounce(self, s):
+        m = self.model
+        v_out, w_out = _bounce_scalar(s[3], s[4], s[5], *self.w, m.radius, m.table_cor, m.table_friction)
+        self.bounces.append(Bounce(self.t, np.array(s[:3]), np.array(s[3:]), np.array(v_out)))
+        self.s = (*s[:3], *v_out)
+        self._set_spin(w_out)
+
+
+def _floats3(a, name: str) -> tuple[float, float, float]:
+    if isinstance(a, np.ndarray):
+        a = a.tolist()
+    try:
+        x, y, z = (float(c) for c in a)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 3 numbers, got {a!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise ValueError(f"{name} must be finite, got {a!r}")
+    return x, y, z
+
+
+def propagate(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
+              bounce: bool = True) -> Trajectory:
+    """Trajectory of one ball over ``duration`` with table bounces.
+
+    The grid is ``duration`` split into equal steps of at most ``dt`` (a duration that is a multiple of dt gives
+    exactly dt). A bounce happens when the ball's bottom reaches the table top moving down with its centre over
+    the table (|x| ≤ width/2, |y| ≤ length/2); its time is located inside the step, the bounce applied there, and
+    the step finished from the bounced state. Off the table the ball keeps flying (no floor; module docstring).
+    """
+    _check_step(dt)
+    if not duration >= 0:
+        raise ValueError(f"duration must be non-negative, got {duration!r}")
+    ball = _Ball(pos, vel, spin, model)
+    n = _n_steps(duration, dt) if duration > 0 else 0
+    times = np.linspace(0.0, duration, n + 1)
+    states = np.empty((n + 1, 6))
+    spins = np.empty((n + 1, 3))
+    states[0], spins[0] = ball.s, ball.w
+    h = duration / n if n else 0.0
+    for i in range(1, n + 1):
+        ball.advance(h, bounce)
+        states[i], spins[i] = ball.s, ball.w
+    return Trajectory(times, states[:, :3].copy(), states[:, 3:].copy(), spins, ball.bounces)
+
+
+def propagate_state(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
+                    bounce: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[Bounce]]:
+    """Like ``propagate`` but only the final (pos, vel, spin) and the bounces: the filter's predict step."""
+    _check_step(dt)
+    if not duration >= 0:
+        raise ValueError(f"duration must be non-negative, got {duration!r}")
+    ball = _Ball(pos, vel, spin, model)
+    if duration > 0:
+        n = _n_steps(duration, dt)
+        h = duration / n
+        for _ in range(n):
+            ball.advance(h, bounce)
+    return np.array(ball.s[:3]), np.array(ball.s[3:]), np.array(ball.w), ball.bounces
+
+
+def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: int = -1,
+                   max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True) -> PlaneCrossing | None:
+    """First crossing of the plane y = ``plane_y`` moving in ``direction`` (−1: toward the robot, +1: away).
+
+    Table bounces on the way are applied (``bounce``) and counted. Steps of ``dt`` from t = 0 (the last one cut
+    at ``max_time``); the crossing is located inside its step by Newton on the RK4 sub-step. A ball that starts
+    exactly on the plane is not counted as crossing it. Returns None if there is no crossing within ``max_time``.
+    """
+    _check_step(dt)
+    if direction not in (-1, 1):
+        raise ValueError(f"direction must be -1 or +1, got {direction!r}")
+    if not max_time >= 0:
+        raise ValueError(f"max_time must be non-negative, got {max_time!r}")
+    ball = _Ball(pos, vel, spin, model)
+    plane_y = float(plane_y)
+    while ball.t < max_time:
+        h = min(dt, max_time - ball.t)
+        if h <= 1e-12:
+            break
+        if ball.advance(h, bounce, plane_y, direction):
+            s = ball.s
+            return PlaneCrossing(ball.t, np.array(s[:3]), np.array(s[3:]), np.array(ball.w), len(ball.bounces),
+                                 ball.bounces)
+    return None
