@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -17,8 +17,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 figures_app = typer.Typer(no_args_is_help=True, help="Regenerate the project's figures as PNG.")
 app.add_typer(figures_app, name="figures")
 
-ConfigOpt = Annotated[Optional[Path], typer.Option("--config", help="TOML configuration file.")]
-SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="Override a config key: key=value (repeatable).")]
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML configuration file.")]
+SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a config key: key=value (repeatable).")]
 
 
 def _fail(message: str) -> None:
@@ -38,7 +38,7 @@ def trial(
     seed: Annotated[int, typer.Option(min=0, help="Trial seed: the trial is a pure function of config and seed.")] = 0,
     config: ConfigOpt = None,
     set_: SetOpt = None,
-    ball_states: Annotated[Optional[Path], typer.Option(
+    ball_states: Annotated[Path | None, typer.Option(
         "--ball-states", help="Real-ball states (JSON) for --scenario replay; default: the shipped real serves.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the trial as one JSON object.")] = False,
 ) -> None:

@@ -37,7 +37,8 @@ class PhysicsConfig:
     timestep: float = _spec(0.001, lo=1e-5, hi=0.005, doc="physics step h [s]; contact damping derives from it")
     integrator: str = _spec("implicitfast", choices=("implicitfast", "euler"),
                             doc="the one-step restitution recipe breaks with RK4 (reference/ball.md)")
-    speculative: bool = _spec(True, doc="speculative contacts: no tunnelling through the racket")
+    speculative: bool = _spec(False, doc="MuJoCo speculative contacts; off: measured, they wreck the racket's "
+                              "restitution above 8 m/s (README, physics)")
     noslip_iterations: int = _spec(10, lo=0, hi=1000, doc="friction taken out of the main solve")
     impratio: float = _spec(1e-5, lo=0.0, lo_open=True, doc="global; tiny so that friction does not alter COR")
     air_density: float = _spec(1.2, lo=0.0, lo_open=True, doc="[kg/m^3], for drag and Magnus")
@@ -71,7 +72,8 @@ class RacketConfig:
     friction: float = _spec(0.0, lo=0.0,
                             doc="Coulomb friction, ball on racket; 0 is the frictionless mirror-law racket")
     radius: float = _spec(0.076, lo=0.03, hi=0.15, doc="blade radius [m]")
-    thickness: float = _spec(0.016, lo=0.002, hi=0.05, doc="collision thickness of the blade [m]")
+    thickness: float = _spec(0.024, lo=0.002, hi=0.05,
+                             doc="collision thickness of the blade [m]; no tunnelling below (r + t/2)/h")
     blade_mass: float = _spec(0.12, lo=0.0, lo_open=True, hi=0.5, doc="[kg]")
     handle_mass: float = _spec(0.05, lo=0.0, hi=0.5, doc="[kg]")
     handle_length: float = _spec(0.10, lo=0.0, hi=0.3, doc="[m]")
@@ -131,7 +133,7 @@ class Config:
     hanging: HangingConfig = field(default_factory=HangingConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
 
-    def replace(self, **sections: Any) -> "Config":
+    def replace(self, **sections: Any) -> Config:
         return dataclasses.replace(self, **sections)
 
 
@@ -175,7 +177,7 @@ def _coerce(key: str, hint: Any, value: Any) -> Any:
 def _check_range(key: str, meta: dict, value: Any) -> None:
     values = value if isinstance(value, tuple) else (value,)
     for v in values:
-        if isinstance(v, bool) or isinstance(v, str):
+        if isinstance(v, (bool, str)):
             continue
         lo, hi = meta.get("lo"), meta.get("hi")
         if lo is not None and (v < lo or (meta.get("lo_open") and v == lo)):

@@ -105,7 +105,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     judge = Judge(scene)
 
     substeps = control_substeps(cfg)
-    n_ticks = int(round(cfg.trial.duration * cfg.robot.control_rate))
+    n_ticks = round(cfg.trial.duration * cfg.robot.control_rate)
     zeros = np.zeros(robot.nq)
     log_t, log_q, log_qd, log_tau, log_ball = [], [], [], [], []
     outcome_override = None
@@ -143,4 +143,4 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
 
 def control_substeps(cfg: Config) -> int:
     """Physics steps per control period (config validation ensures it is a whole number)."""
-    return int(round(1.0 / (cfg.robot.control_rate * cfg.physics.timestep)))
+    return round(1.0 / (cfg.robot.control_rate * cfg.physics.timestep))

@@ -26,7 +26,7 @@ class InverseDynamicsController:
 
     def torque(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
                qdd_des: np.ndarray) -> np.ndarray:
-        tau = (self.model.rnea(q, qd, qdd_des) + self.model.damping_torque(qd)
+        tau = (self.model.inverse_dynamics(q, qd, qdd_des)
                + self.kp * (q_des - q) + self.kd * (qd_des - qd))
         self.steps += 1
         if np.any(np.abs(tau) > self.limit):

@@ -77,13 +77,13 @@ def _add_table(world: mujoco.MjsBody, cfg: Config) -> None:
                    pos=[0, 0, t.height - top_half], rgba=[0.05, 0.22, 0.45, 1], contype=0, conaffinity=0)
     line = 0.01
     z = t.height + 0.0002
-    visual = dict(type=mujoco.mjtGeom.mjGEOM_BOX, contype=0, conaffinity=0, group=1, rgba=[1, 1, 1, 1])
+    visual = {"type": mujoco.mjtGeom.mjGEOM_BOX, "contype": 0, "conaffinity": 0, "group": 1, "rgba": [1, 1, 1, 1]}
     for sx in (-1, 1):
         world.add_geom(size=[line, t.length / 2, 0.0002], pos=[sx * (t.width / 2 - line), 0, z], **visual)
     for sy in (-1, 1):
         world.add_geom(size=[t.width / 2, line, 0.0002], pos=[0, sy * (t.length / 2 - line), z], **visual)
     world.add_geom(size=[0.0015, t.length / 2, 0.0002], pos=[0, 0, z], **visual)
-    leg = dict(type=mujoco.mjtGeom.mjGEOM_BOX, contype=0, conaffinity=0, group=1, rgba=[0.2, 0.2, 0.2, 1])
+    leg = {"type": mujoco.mjtGeom.mjGEOM_BOX, "contype": 0, "conaffinity": 0, "group": 1, "rgba": [0.2, 0.2, 0.2, 1]}
     for sx in (-1, 1):
         for sy in (-1, 1):
             world.add_geom(size=[0.025, 0.025, (t.height - 2 * top_half) / 2],
@@ -103,7 +103,7 @@ def _add_launcher(world: mujoco.MjsBody, cfg: Config) -> None:
     lo, hi = np.array(cfg.launcher.position_min), np.array(cfg.launcher.position_max)
     centre = (lo + hi) / 2
     body = world.add_body(name="launcher", pos=[centre[0], centre[1] + 0.12, centre[2]])
-    visual = dict(contype=0, conaffinity=0, group=1, rgba=[0.3, 0.3, 0.32, 1])
+    visual = {"contype": 0, "conaffinity": 0, "group": 1, "rgba": [0.3, 0.3, 0.32, 1]}
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.08, 0], quat=[0.7071068, 0.7071068, 0, 0],
                   **visual)
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.08, 0.08, 0.06], pos=[0, 0.12, -0.02], **visual)
@@ -120,6 +120,8 @@ def _add_ball(world: mujoco.MjsBody, cfg: Config) -> mujoco.MjsBody:
     body.ipos = [0, 0, 0]
     body.inertia = [2.0 / 3.0 * b.mass * b.radius**2] * 3
     body.explicitinertial = True
+    # air buoyancy (1.5 % of the ball's weight): MuJoCo's ellipsoid fluid model leaves it out, gravcomp adds it
+    body.gravcomp = cfg.physics.air_density * (4.0 / 3.0 * math.pi * b.radius**3) / b.mass
     geom = body.add_geom(name=BALL, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[b.radius, 0, 0],
                          rgba=[1.0, 0.55, 0.0, 1], contype=0, conaffinity=0, mass=b.mass)
     geom.fluid_ellipsoid = 1

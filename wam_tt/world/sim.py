@@ -45,10 +45,19 @@ class World:
         mujoco.mj_forward(m, d)
 
     def set_ball(self, ball: BallState) -> None:
-        d = self.data
+        """Put the ball at `ball` (its state at the current time).
+
+        MuJoCo's semi-implicit Euler advances v first and then x with the new v, so the velocity it stores is
+        the mean over the coming step, v(t + h/2) in effect. Starting it with v(t) would shift every position by
+        a h t / 2 (2.5 mm after 0.5 s from gravity alone); starting it half a step back, v(t) - a h/2, makes the
+        flight second-order accurate. `ball_truth` undoes the half step when it reads the velocity.
+        """
+        m, d = self.model, self.data
         d.qpos[self._bq] = np.concatenate([ball.pos, [1.0, 0.0, 0.0, 0.0]])
         # a free joint's angular velocity is in the body frame; with the identity orientation it equals world
         d.qvel[self._bv] = np.concatenate([ball.vel, ball.spin])
+        mujoco.mj_forward(m, d)
+        d.qvel[self._bv] -= 0.5 * self.timestep * d.qacc[self._bv]
 
     def step(self, torque: np.ndarray, n: int = 1) -> None:
         d = self.data
@@ -64,10 +73,14 @@ class World:
 
     def ball_truth(self) -> BallState:
         """Ground truth of the ball: never to be passed to the robot's brain."""
-        d, s = self.data, self.scene
-        xmat = d.xmat[s.ball_body].reshape(3, 3)
-        return BallState(pos=d.xpos[s.ball_body].copy(), vel=d.qvel[self._bv][:3].copy(),
-                         spin=xmat @ d.qvel[self._bv][3:])
+        d = self.data
+        # qpos, not xpos: after mj_step the kinematics (xpos, xmat) still describe the state before the step
+        qpos = d.qpos[self._bq]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, qpos[3:])
+        # from the step-mean velocity back to the velocity at this instant (see set_ball)
+        vel = d.qvel[self._bv] + 0.5 * self.timestep * d.qacc[self._bv]
+        return BallState(pos=qpos[:3].copy(), vel=vel[:3].copy(), spin=rot.reshape(3, 3) @ vel[3:])
 
     def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         site = self.data.site(name)
