@@ -91,7 +91,8 @@ class RobotConfig:
         (math.pi, 0.0, 0.0), lo=-2 * math.pi, hi=2 * math.pi,
         doc="mount orientation, roll-pitch-yaw about fixed x, y, z [rad]; roll pi hangs the arm from the ceiling")
     rest_posture: tuple[float, ...] = _spec(
-        (0.0, 0.5, 0.0, 1.8, -1.57, 0.0, 0.0), doc="joint posture held while waiting [rad]")
+        (0.98, -0.88, -0.84, 1.74, -1.19, 0.11, 0.49),
+        doc="joint posture held while waiting [rad]; the racket 0.37 m in front of the base, face to the table")
     kp: tuple[float, ...] = _spec((200.0, 300.0, 100.0, 100.0, 10.0, 10.0, 2.5), lo=0.0,
                                   doc="PD stiffness [N m/rad] (MPI SL defaults)")
     kd: tuple[float, ...] = _spec((7.0, 15.0, 5.0, 2.5, 0.3, 0.3, 0.05), lo=0.0, doc="PD damping [N m s/rad]")
@@ -112,8 +113,8 @@ class LauncherConfig:
 
 @dataclass(frozen=True)
 class HangingConfig:
-    anchor: tuple[float, float, float] = _spec((0.0, -2.05, 1.75), doc="ceiling point of the string [m]")
-    string_length: float = _spec(0.75, lo=0.05, hi=2.0, doc="[m]")
+    anchor: tuple[float, float, float] = _spec((0.35, -1.95, 2.0), doc="ceiling point of the string [m]")
+    string_length: float = _spec(0.95, lo=0.05, hi=2.0, doc="[m]")
     enabled: bool = _spec(False, doc="attach the string (the hanging scenario turns it on)")
 
 
@@ -227,7 +228,7 @@ def _check_cross_fields(cfg: Config) -> None:
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
         raise ConfigError(f"robot.control_rate: {cfg.robot.control_rate:g} Hz is not a whole divisor of the "
                           f"physics rate {1.0 / cfg.physics.timestep:g} Hz")
-    if cfg.hanging.anchor[2] - cfg.hanging.string_length <= cfg.ball.radius:
+    if cfg.hanging.anchor[2] - cfg.hanging.string_length <= cfg.ball.radius + 0.02:
         raise ConfigError("hanging.string_length: the hanging ball would be below the floor")
 
 
