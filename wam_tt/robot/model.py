@@ -226,6 +226,14 @@ class RobotModel:
             return np.stack([self.racket_jacobian(qi) for qi in q])
         return pin.computeFrameJacobian(self.model, self.data, q, self._racket_frame, _LWA)
 
+    def racket_pose_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Racket position, rotation and (6, nq) world-aligned Jacobian from one kinematics pass (for IK)."""
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        oMf = pin.updateFramePlacement(self.model, self.data, self._racket_frame)
+        jac = pin.getFrameJacobian(self.model, self.data, self._racket_frame, _LWA)
+        return oMf.translation.copy(), oMf.rotation.copy(), jac
+
     def racket_velocity(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World linear velocity of the racket centre (3,) and angular velocity of the racket (3,)."""
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)

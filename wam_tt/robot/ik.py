@@ -1,0 +1,104 @@
+"""Inverse kinematics of the racket: a racket position and face normal to joint angles, racket velocity to joint
+velocities.
+
+A round racket has 5 task dimensions (position, and the normal's direction); on a 7-joint arm the remaining
+freedom is spent moving toward a preferred posture (the demonstration's hitting posture), in the null space of
+the task. Damped least squares keeps the steps bounded near singularities; joint limits are enforced by clamping
+every iterate. Warm-starting from the previous solution makes the online re-targeting cheap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wam_tt.robot.model import RobotModel
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # np.cross costs ~15 us on 3-vectors; this is the hot loop of the online re-targeting
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@dataclass
+class IKResult:
+    q: np.ndarray
+    position_error: float   # [m]
+    normal_error: float     # angle between the racket normal and the target normal [rad]
+    iterations: int
+    converged: bool
+
+
+class RacketIK:
+    def __init__(self, model: RobotModel, preferred: np.ndarray | None = None, *, damping: float = 1e-3,
+                 nullspace_gain: float = 0.5, limit_margin: float = 0.02, tol_position: float = 1e-4,
+                 tol_normal: float = 1e-3, tol_null: float = 2e-3, max_iterations: int = 40):
+        self.model = model
+        n = model.nq
+        self.preferred = np.zeros(n) if preferred is None else np.asarray(preferred, dtype=float)
+        if self.preferred.shape != (n,):
+            raise ValueError(f"preferred posture needs {n} joint angles, got shape {self.preferred.shape}")
+        self.lo = model.q_min + limit_margin
+        self.hi = model.q_max - limit_margin
+        self.damping = damping
+        self.nullspace_gain = nullspace_gain
+        self.tol_position, self.tol_normal, self.tol_null = tol_position, tol_normal, tol_null
+        self.max_iterations = max_iterations
+
+    def solve(self, position: np.ndarray, normal: np.ndarray, q_start: np.ndarray | None = None,
+              either_face: bool = True) -> IKResult:
+        """Joint angles putting the racket centre at `position` with its face normal along `normal`.
+
+        With `either_face` the racket may show either side (a round blade has two faces): the target normal's
+        sign is chosen to match the start posture.
+        """
+        target_n = np.asarray(normal, dtype=float)
+        target_n = target_n / np.linalg.norm(target_n)
+        target_p = np.asarray(position, dtype=float)
+        q = np.clip(self.preferred if q_start is None else np.asarray(q_start, dtype=float), self.lo, self.hi)
+        lam2 = self.damping**2
+        sign = 1.0
+        pos_err = ang_err = np.inf
+        null_step = np.inf
+        for it in range(1, self.max_iterations + 1):
+            p, rot, jac = self.model.racket_pose_and_jacobian(q)
+            n = rot[:, 2]
+            if it == 1 and either_face and n @ target_n < 0:
+                sign = -1.0
+            tn = sign * target_n
+            e_p = target_p - p
+            e_n = _cross(n, tn)   # rotation that turns n onto tn (small-angle axis times angle)
+            pos_err = math.sqrt(e_p @ e_p)
+            ang_err = math.atan2(math.sqrt(e_n @ e_n), n @ tn)
+            # done when on target and the posture no longer drifts toward the preferred one: the answer then
+            # depends on the target, not on where the search started
+            if pos_err < self.tol_position and ang_err < self.tol_normal and null_step < self.tol_null:
+                return IKResult(q, pos_err, ang_err, it, True)
+            # spin about the normal does not matter: drop it by projecting the angular rows
+            task = jac.copy()
+            task[3:] -= np.outer(n, n @ jac[3:])
+            rhs = np.empty((6, 2))
+            rhs[:3, 0], rhs[3:, 0] = e_p, e_n
+            z = self.nullspace_gain * (self.preferred - q)
+            rhs[:, 1] = task @ z
+            jjt = task @ task.T
+            jjt.flat[::7] += lam2
+            # J+ e + (I - J+ J) z with J+ = J^T (J J^T + lambda^2)^-1, both from one solve
+            sol = np.linalg.solve(jjt, rhs)
+            null = z - task.T @ sol[:, 1]
+            dq = task.T @ sol[:, 0] + null
+            null_step = math.sqrt(null @ null)
+            q = np.minimum(np.maximum(q + dq, self.lo), self.hi)
+        return IKResult(q, pos_err, ang_err, self.max_iterations, False)
+
+    def joint_velocity(self, q: np.ndarray, racket_velocity: np.ndarray,
+                       racket_angular_velocity: np.ndarray | None = None) -> np.ndarray:
+        """q̇ = J⁺ (v, ω) with a damped pseudo-inverse; ω = 0 unless given (MPI: the racket does not turn)."""
+        jac = self.model.racket_jacobian(q)
+        twist = np.concatenate([racket_velocity, np.zeros(3) if racket_angular_velocity is None
+                                else racket_angular_velocity])
+        jjt = jac @ jac.T
+        jjt.flat[::7] += self.damping**2
+        return jac.T @ np.linalg.solve(jjt, twist)
