@@ -1,0 +1,131 @@
+"""PoWER: policy learning by weighting exploration with the returns (seed 002 eq. 1).
+
+    θ' = θ + E[Σ_t ε_t Q_t] / E[Σ_t Q_t]
+
+with the exploration ε constant over an episode, so that each rollout i contributes its exploration θ_i - θ
+weighted by W_i = Σ_t Q_t (per-step returns, Q_t the return to go) or by its episode return. The expectation is
+taken by importance sampling over the best rollouts seen so far; returns act as improper probabilities and must
+be non-negative. There is no learning rate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+
+def episode_weight(returns) -> float:
+    """Σ_t Q_t for per-step returns r_t (Q_t = Σ_{t' >= t} r_t'), or the return itself for a scalar."""
+    r = np.asarray(returns, dtype=float)
+    if not np.all(np.isfinite(r)):
+        raise ValueError("returns must be finite")
+    if np.any(r < 0):
+        raise ValueError("returns must be non-negative: PoWER uses them as improper probabilities")
+    if r.ndim == 0:
+        return float(r)
+    if r.ndim != 1:
+        raise ValueError(f"returns must be a scalar or a 1-D array of per-step returns, got shape {r.shape}")
+    return float(np.cumsum(r[::-1]).sum())
+
+
+class PoWER:
+    """PoWER over a flat parameter vector.
+
+    Parameters
+    ----------
+    theta: initial parameters (e.g. the imitated weights of a primitive).
+    variance: exploration variance σ², scalar or per parameter.
+    n_best: how many of the best rollouts so far the importance sampler keeps.
+    variance_decay: factor applied to the variance after each update (1 = fixed exploration).
+    rng: a seeded numpy Generator, or a seed.
+    """
+
+    def __init__(self, theta, variance, n_best: int = 10, variance_decay: float = 1.0,
+                 rng: np.random.Generator | int | None = None):
+        self.theta = np.asarray(theta, dtype=float).ravel().copy()
+        if self.theta.size == 0 or not np.all(np.isfinite(self.theta)):
+            raise ValueError("theta must be a non-empty finite vector")
+        var = np.broadcast_to(np.asarray(variance, dtype=float), self.theta.shape)
+        if not np.all(np.isfinite(var)) or np.any(var <= 0):
+            raise ValueError("variance must be finite and > 0")
+        if not isinstance(n_best, int | np.integer) or n_best < 1:
+            raise ValueError(f"n_best must be a positive integer, got {n_best!r}")
+        if not 0 < variance_decay <= 1:
+            raise ValueError(f"variance_decay must lie in (0, 1], got {variance_decay!r}")
+        self.std = np.sqrt(var).copy()
+        self.n_best = int(n_best)
+        self.variance_decay = float(variance_decay)
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self._best: list[tuple[float, np.ndarray]] = []
+
+    def ask(self) -> np.ndarray:
+        """Parameters of the next rollout: the current θ plus Gaussian exploration."""
+        return self.theta + self.std * self.rng.standard_normal(self.theta.shape)
+
+    def tell(self, theta, returns) -> np.ndarray:
+        """Record one rollout (its parameters and its returns) and update θ; returns the new θ."""
+        w = episode_weight(returns)
+        self._best.append((w, np.asarray(theta, dtype=float).ravel().copy()))
+        self._best.sort(key=lambda item: item[0], reverse=True)
+        del self._best[self.n_best:]
+        total = sum(item[0] for item in self._best)
+        if total > 0:
+            step = sum(item[0] * (item[1] - self.theta) for item in self._best) / total
+            self.theta = self.theta + step
+        self.std *= np.sqrt(self.variance_decay)
+        return self.theta.copy()
+
+    def run(self, rollout: Callable[[np.ndarray], object], n_rollouts: int, evaluate: bool = True):
+        """Run n_rollouts explored rollouts; returns the return of θ (noise-free) before each one and after the
+        last (evaluate=True) or of each explored rollout (evaluate=False), as an array of episode weights."""
+        curve = []
+        for _ in range(n_rollouts):
+            if evaluate:
+                curve.append(episode_weight(rollout(self.theta)))
+            theta = self.ask()
+            ret = rollout(theta)
+            if not evaluate:
+                curve.append(episode_weight(ret))
+            self.tell(theta, ret)
+        if evaluate:
+            curve.append(episode_weight(rollout(self.theta)))
+        return np.array(curve)
+
+
+def via_point_task(n_weights: int = 10, duration: float = 1.0, n_samples: int = 201,
+                   via_time: float = 0.5, via_point=(0.75, 0.25), width: float = 0.1):
+    """A 2-D via-point task on an acceleration-safe hitting primitive that imitation alone misses.
+
+    The primitive imitates a straight minimum-jerk stroke from (0, 0) to (1, 1); the task asks it to pass through
+    `via_point` at `via_time` as well. Returns (theta0, rollout) where rollout(theta) gives the episode return
+    exp(-|y(via_time) - via|² / (2 width²)) - non-negative, 1 at the via point.
+    """
+    from .dmp import DMP
+
+    t = np.linspace(0.0, duration, n_samples)
+    x = t / duration
+    shape = 10 * x**3 - 15 * x**4 + 6 * x**5
+    demo = np.column_stack([shape, shape])
+    dmp = DMP(2, formulation="kober2010_safe", n_weights=n_weights)
+    dmp.imitate(t, demo)
+    k = int(np.argmin(np.abs(t - via_time)))
+    via = np.asarray(via_point, dtype=float)
+
+    def rollout(theta):
+        y = dmp.rollout(t, np.atleast_2d(theta))[0]
+        d2 = ((y[..., k, :] - via) ** 2).sum(axis=-1)
+        return np.exp(-d2 / (2.0 * width**2))[0]
+
+    return dmp.weights, rollout
+
+
+def learning_curve(n_runs: int = 20, n_rollouts: int = 150, variance: float = 1000.0, seed: int = 0,
+                   n_best: int = 10):
+    """Return of the via-point task over rollouts, one row per run (seeded runs seed, seed + 1, ...)."""
+    theta0, rollout = via_point_task()
+    curves = [
+        PoWER(theta0, variance, n_best=n_best, rng=np.random.default_rng(seed + run)).run(rollout, n_rollouts)
+        for run in range(n_runs)
+    ]
+    return np.array(curves)
