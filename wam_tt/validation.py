@@ -24,12 +24,8 @@ FREE_FLIGHT_START = np.array([3.0, 1.5, 2.0])
 
 
 def ball_model(cfg: Config) -> ballistics.BallModel:
-    """The analytic model with the same constants as the configured scene."""
-    return ballistics.BallModel(
-        radius=cfg.ball.radius, mass=cfg.ball.mass, drag_k=cfg.ball.drag_k, magnus=cfg.ball.magnus,
-        gravity=cfg.physics.gravity, air_density=cfg.physics.air_density, buoyancy=True,
-        table_height=cfg.table.height, table_length=cfg.table.length, table_width=cfg.table.width,
-        table_cor=cfg.table.cor, table_friction=cfg.table.friction, racket_cor=cfg.racket.cor)
+    """The analytic model with the same constants as the configured scene (alias of `ballistics.from_config`)."""
+    return ballistics.from_config(cfg)
 
 
 def contact_only(cfg: Config) -> Config:
@@ -38,12 +34,18 @@ def contact_only(cfg: Config) -> Config:
                        ball=dataclasses.replace(cfg.ball, drag_k=0.0, magnus=0.0))
 
 
-def _run_until_released(world: World, geom: int, max_steps: int = 2000, controller=None, hold=None) -> int:
-    """Step until the ball has touched `geom` and left it again; returns the steps taken (-1 if no touch)."""
+def _run_until_released(world: World, geom: int, max_steps: int = 2000, controller=None, hold=None,
+                        approach: list | None = None) -> int:
+    """Step until the ball has touched `geom` and left it again; returns the steps taken (-1 if no touch).
+
+    `approach`, if given, receives the ball's velocity just before the first touch.
+    """
     m, d = world.model, world.data
     ball = world.scene.geom_ids["ball"]
     touched = False
     for i in range(max_steps):
+        if not touched and approach is not None:
+            approach[:] = [world.ball_truth().vel]
         if controller is not None:
             q, qd = world.encoders()
             zeros = np.zeros_like(q)
@@ -76,8 +78,7 @@ def table_impact(cfg: Config, vel: np.ndarray, spin: np.ndarray, world: World | 
     vel = np.asarray(vel, dtype=float)
     # start 1 cm above contact, far from the net and the edges
     gap = 0.01
-    steps_to_contact = gap / max(-vel[2], 1e-9)
-    start = np.array([0.2, -0.7, cfg.table.height + cfg.ball.radius + gap]) - 0.0 * vel * steps_to_contact
+    start = np.array([0.2, -0.7, cfg.table.height + cfg.ball.radius + gap])
     world.reset(BallState(pos=start, vel=vel, spin=np.asarray(spin, dtype=float)), _park(cfg))
     if _run_until_released(world, world.scene.geom_ids["table"]) < 0:
         raise RuntimeError("the ball never touched the table")
@@ -138,8 +139,9 @@ class RacketShot:
 def racket_shot(cfg: Config, speed: float, settle_s: float = 0.3) -> RacketShot:
     """Fire the ball along the racket normal at its centre while the arm holds its rest posture under control.
 
-    Gravity and air are off for the ball's approach only in the sense that it starts 3 cm from the face; the arm
-    is held by the brain's own inverse-dynamics controller, so the racket is as stiff as the real arm makes it.
+    Full physics (gravity, air): the ball starts 3 cm from the face, and the COR is taken from its velocity
+    just before the touch. The arm is held by the brain's own inverse-dynamics controller, so the racket is as
+    stiff as the real arm makes it.
     """
     world = World(cfg)
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
@@ -164,11 +166,12 @@ def racket_shot(cfg: Config, speed: float, settle_s: float = 0.3) -> RacketShot:
     racket_vel = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, racket_body, racket_vel, 0)
     v_racket_before = racket_vel[3:].copy()
+    approach: list = []
     steps = _run_until_released(world, world.scene.geom_ids["racket"], max_steps=200, controller=controller,
-                                hold=hold)
+                                hold=hold, approach=approach)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, racket_body, racket_vel, 0)
     v_ball = world.ball_truth().vel
-    rel_before = (-speed * normal - v_racket_before) @ normal
+    rel_before = ((approach[0] if approach else -speed * normal) - v_racket_before) @ normal
     rel_after = (v_ball - racket_vel[3:]) @ normal
     side = (world.ball_truth().pos - world.site_pose("racket_centre")[0]) @ normal
     return RacketShot(cor=float(-rel_after / rel_before), returned=bool(steps > 0 and side > 0),
