@@ -1,0 +1,99 @@
+"""Make models/demos/forehand.npz: the forehand demonstration the strike primitive is learned from.
+
+A scripted teacher stands in for kinesthetic teach-in (see wam_tt/strategy/demonstration.py): it plans the hit
+of the nominal ball (centre of the launcher's distribution) with the project's own planner and IK, and joins
+rest, swing back, hit, follow through and return with quintic segments. Prints the key figures and writes a PNG
+of the joint trajectories (docs/img/forehand_demonstration.png).
+
+    python scripts/make_demonstration.py [--out models/demos/forehand.npz]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from wam_tt import ballistics
+from wam_tt.config import Config
+from wam_tt.robot.ik import RacketIK
+from wam_tt.robot.model import RobotModel
+from wam_tt.strategy.demonstration import PHASES, Demonstration, scripted_forehand
+from wam_tt.strategy.hitting import HittingParams, HittingPlanner
+from wam_tt.validation import ball_model
+
+ROOT = Path(__file__).resolve().parent.parent
+DURATIONS = (0.5, 0.4, 0.25, 1.0)        # swing back, strike, follow through, return [s] (MPI: 1 s return)
+BACKSWING = np.array([0.05, -0.30, -0.05])  # racket offset of the swing-back posture from the hitting point [m]
+
+
+def make(cfg: Config) -> Demonstration:
+    model = ball_model(cfg)
+    robot = RobotModel.from_config(cfg.robot, cfg.racket)
+    rest = np.array(cfg.robot.rest_posture)
+    ik = RacketIK(robot, preferred=rest)
+    params = HittingParams()
+    launcher = cfg.launcher
+    centre = [(np.array(lo) + np.array(hi)) / 2 for lo, hi in (
+        (launcher.position_min, launcher.position_max), (launcher.velocity_min, launcher.velocity_max),
+        (launcher.spin_min, launcher.spin_max))]
+    crossing = ballistics.plane_crossing(*centre, model, plane_y=params.plane_y)
+    if crossing is None:
+        raise SystemExit("the nominal launcher ball does not reach the hitting plane")
+    planner = HittingPlanner(params, model, ik, cfg.table.net_height)
+    plan = planner.plan(0.0, crossing.time, crossing.position, crossing.velocity, crossing.spin, rest)
+    if plan is None:
+        raise SystemExit("no feasible hit for the nominal ball")
+    back = ik.solve(plan.ball_pos + BACKSWING, plan.normal, plan.q)
+    if not back.converged:
+        raise SystemExit("swing-back posture unreachable")
+    follow = plan.q + plan.qd * DURATIONS[2] / 2   # decelerating to rest: half the distance at constant speed
+    rate = cfg.robot.control_rate
+    t, q, qd, qdd, bounds = scripted_forehand(rest, back.q, plan.q, plan.qd, follow, DURATIONS, rate)
+    return Demonstration(t=t, q=q, qd=qd, qdd=qdd, phase_times=bounds, hit_time=float(bounds[2]),
+                         hit_racket_pos=plan.ball_pos, hit_racket_normal=plan.normal, hit_racket_vel=plan.racket_vel)
+
+
+def plot(demo: Demonstration, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for ax, data, label in zip(axes, (demo.q, demo.qd, demo.qdd), ("q [rad]", "q̇ [rad/s]", "q̈ [rad/s²]")):
+        ax.plot(demo.t, data)
+        ax.set_ylabel(label)
+        for t0, name in zip(demo.phase_times, PHASES):
+            ax.axvline(t0, color="0.7", lw=0.8)
+            if ax is axes[0]:
+                ax.text(t0 + 0.01, ax.get_ylim()[1], name, va="top", fontsize=8)
+        ax.axvline(demo.hit_time, color="r", lw=1)
+    axes[0].legend([f"j{i + 1}" for i in range(demo.q.shape[1])], ncol=7, fontsize=7, loc="lower right")
+    axes[-1].set_xlabel("t [s] (red: the hit)")
+    fig.suptitle("Scripted forehand demonstration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "models" / "demos" / "forehand.npz")
+    parser.add_argument("--figure", type=Path, default=ROOT / "docs" / "img" / "forehand_demonstration.png")
+    args = parser.parse_args()
+    demo = make(Config())
+    demo.save(args.out)
+    plot(demo, args.figure)
+    i = demo.hit_index
+    print(f"wrote {args.out} ({len(demo.t)} samples at {1 / (demo.t[1] - demo.t[0]):.0f} Hz, {demo.t[-1]:.2f} s)")
+    print(f"hit at t = {demo.hit_time:.3f} s, racket at {np.round(demo.hit_racket_pos, 3)} m, "
+          f"velocity {np.round(demo.hit_racket_vel, 3)} m/s, normal {np.round(demo.hit_racket_normal, 3)}")
+    print(f"joint hitting velocity {np.round(demo.qd[i], 2)} rad/s")
+    print(f"peak |q̇| {np.abs(demo.qd).max():.2f} rad/s (limit 10), peak |q̈| {np.abs(demo.qdd).max():.1f} rad/s² "
+          f"(limit 200)")
+
+
+if __name__ == "__main__":
+    main()
