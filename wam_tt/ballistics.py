@@ -26,9 +26,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from wam_tt.config import Config
 
 __all__ = [
     "DEFAULT_DT",
@@ -39,6 +42,7 @@ __all__ = [
     "acceleration",
     "flight_trajectory",
     "fly",
+    "from_config",
     "plane_crossing",
     "propagate",
     "propagate_state",
@@ -564,3 +568,12 @@ def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: 
             return PlaneCrossing(ball.t, np.array(s[:3]), np.array(s[3:]), np.array(ball.w), len(ball.bounces),
                                  ball.bounces)
     return None
+
+
+def from_config(cfg: Config) -> BallModel:
+    """The analytic model with the same constants as the configured scene (buoyancy on, as the scene has it)."""
+    return BallModel(
+        radius=cfg.ball.radius, mass=cfg.ball.mass, drag_k=cfg.ball.drag_k, magnus=cfg.ball.magnus,
+        gravity=cfg.physics.gravity, air_density=cfg.physics.air_density, buoyancy=True,
+        table_height=cfg.table.height, table_length=cfg.table.length, table_width=cfg.table.width,
+        table_cor=cfg.table.cor, table_friction=cfg.table.friction, racket_cor=cfg.racket.cor)

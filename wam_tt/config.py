@@ -123,6 +123,51 @@ class TrialConfig:
     duration: float = _spec(3.0, lo=0.0, lo_open=True, hi=60.0, doc="simulated time of a trial [s]")
 
 
+# Default rig (issue 4): two stereo pairs hung from the ceiling beside the table, as in the MPI lab (RTblob, four
+# Prosilica GE640C at 200 Hz). The robot-side pair aims at the robot's half and the hitting area, the far pair at
+# the opponent's half; wide lenses (f = 400 px, 77° across) let every camera see the whole flight, so nearly
+# every frame has four views (scripts/bench_perception.py).
+_DEFAULT_CAMERAS = (
+    (-2.0, -1.0, 3.0, 0.0, -0.8, 0.8),
+    (2.0, -1.0, 3.0, 0.0, -0.8, 0.8),
+    (-2.0, 1.0, 3.0, 0.0, 0.4, 0.8),
+    (2.0, 1.0, 3.0, 0.0, 0.4, 0.8),
+)
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """The four-camera rig and the ball filter (wam_tt.perception, docs/perception.md)."""
+
+    cameras: tuple[tuple[float, float, float, float, float, float], ...] = _spec(
+        _DEFAULT_CAMERAS, doc="one (x, y, z, look-at x, y, z) per camera, world frame [m]; image up is world +z")
+    rate: float = _spec(200.0, lo=1.0, hi=2000.0, doc="frame rate of the synchronised cameras [Hz]")
+    latency: float = _spec(0.010, lo=0.0, hi=0.5, doc="capture to delivery of a frame's detections [s]")
+    latency_jitter: float = _spec(0.002, lo=0.0, hi=0.5, doc="extra delay, uniform in [0, jitter] [s]")
+    width: int = _spec(640, lo=16, hi=8192, doc="image width [px]")
+    height: int = _spec(480, lo=16, hi=8192, doc="image height [px]")
+    focal_length: float = _spec(400.0, lo=1.0, lo_open=True, doc="pinhole focal length [px], at width x height")
+    pixel_noise: float = _spec(0.5, lo=0.0, doc="std of the detected ball centre, per image axis [px]")
+    dropout_rate: float = _spec(0.01, lo=0.0, hi=1.0, doc="probability a camera misses the ball in a frame")
+    outlier_rate: float = _spec(0.01, lo=0.0, hi=1.0,
+                                doc="probability a camera reports a false blob (uniform in the image) instead")
+    rendered: bool = _spec(False, doc="find the ball in MuJoCo-rendered images (slow; MUJOCO_GL=egl)")
+    render_width: int = _spec(160, lo=16, hi=4096, doc="rendered-mode image width [px] (focal length scales)")
+    render_height: int = _spec(120, lo=16, hi=4096, doc="rendered-mode image height [px]")
+    reprojection_threshold: float = _spec(3.0, lo=0.0, lo_open=True,
+                                          doc="robust triangulation: inlier reprojection error [px]")
+    process_noise: float = _spec(0.2, lo=0.0, doc="filter: white acceleration noise density [m/s^2/sqrt(Hz)]")
+    bounce_velocity_noise: float = _spec(0.15, lo=0.0, doc="filter: velocity std added at a table bounce [m/s]")
+    bounce_spin_noise: float = _spec(15.0, lo=0.0, doc="filter: spin std added at a table bounce [rad/s]")
+    spin_prior: float = _spec(30.0, lo=0.0, doc="filter: initial spin std per axis [rad/s]; 0 ignores spin")
+    gate: float = _spec(16.3, lo=0.0, lo_open=True,
+                        doc="filter: Mahalanobis^2 gate on the 3D innovation (chi2, 3 dof, 99.9 %)")
+    init_points: int = _spec(5, lo=3, hi=100, doc="filter: points fitted to start a track")
+    reinit_gap: float = _spec(0.2, lo=0.0, lo_open=True, doc="filter: a gap this long starts a new track [s]")
+    max_rejects: int = _spec(6, lo=1, hi=1000,
+                             doc="filter: consecutive gated points that start a new track (a new ball)")
+
+
 @dataclass(frozen=True)
 class Config:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -133,6 +178,7 @@ class Config:
     launcher: LauncherConfig = field(default_factory=LauncherConfig)
     hanging: HangingConfig = field(default_factory=HangingConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
     def replace(self, **sections: Any) -> Config:
         return dataclasses.replace(self, **sections)
@@ -232,9 +278,50 @@ def _check_cross_fields(cfg: Config) -> None:
         raise ConfigError("hanging.string_length: the hanging ball would be below the floor")
 
 
+def _check_perception(cfg: Config) -> None:
+    """At least two cameras, each a proper look-at pose that sees part of the table top.
+
+    Pinhole projection is redone here in plain floats: config sits below perception and cannot import it.
+    """
+    p, t = cfg.perception, cfg.table
+    if len(p.cameras) < 2:
+        raise ConfigError(f"perception.cameras: at least 2 cameras are needed to triangulate, got {len(p.cameras)}")
+    hw, hl, z = t.width / 2, t.length / 2, t.height
+    table_points = [(sx * hw * f, sy * hl * f, z) for f in (0.0, 0.5, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
+    for i, cam in enumerate(p.cameras):
+        key = f"perception.cameras[{i}]"
+        pos, target = cam[:3], cam[3:]
+        fwd = [b - a for a, b in zip(pos, target)]
+        n = math.sqrt(sum(c * c for c in fwd))
+        if n < 1e-6:
+            raise ConfigError(f"{key}: the look-at point equals the camera position")
+        fwd = [c / n for c in fwd]
+        right = [fwd[1], -fwd[0], 0.0]  # fwd x up with up = +z
+        nr = math.hypot(right[0], right[1])
+        if nr < 1e-6:
+            raise ConfigError(f"{key}: a camera looking straight up or down has no image up (world +z)")
+        right = [c / nr for c in right]
+        down = [fwd[1] * right[2] - fwd[2] * right[1], fwd[2] * right[0] - fwd[0] * right[2],
+                fwd[0] * right[1] - fwd[1] * right[0]]
+        sees = False
+        for q in table_points:
+            d = [a - b for a, b in zip(q, pos)]
+            depth = sum(a * b for a, b in zip(d, fwd))
+            if depth <= 0:
+                continue
+            u = p.focal_length * sum(a * b for a, b in zip(d, right)) / depth
+            v = p.focal_length * sum(a * b for a, b in zip(d, down)) / depth
+            if abs(u) <= p.width / 2 and abs(v) <= p.height / 2:
+                sees = True
+                break
+        if not sees:
+            raise ConfigError(f"{key}: the camera at {list(pos)} looking at {list(target)} does not see the table")
+
+
 def from_dict(data: dict) -> Config:
     cfg = _build(Config, data, "")
     _check_cross_fields(cfg)
+    _check_perception(cfg)
     return cfg
 
 

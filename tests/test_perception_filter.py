@@ -1,0 +1,154 @@
+"""The ball filter against ground truth: MuJoCo flights seen through the camera rig, gaps, outliers, new balls."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wam_tt import ballistics, config
+from wam_tt.perception import BallFilter, Frame, Point3, Tracker
+from wam_tt.world.launcher import Launcher
+
+ROOT = Path(__file__).resolve().parent.parent
+PLANE_Y = -2.22
+
+
+def _bench_module():
+    spec = importlib.util.spec_from_file_location("bench_perception", ROOT / "scripts" / "bench_perception.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up while the class is built
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return _bench_module()
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config.from_dict({})
+
+
+@pytest.fixture(scope="module")
+def flights(bench, cfg):
+    """World-side recordings of launcher flights (truth at 1 kHz, camera frames at 200 Hz)."""
+    b = bench.Bench(cfg)
+    launcher = Launcher(cfg.launcher)
+    out = [b.record(launcher.sample(seed), seed, PLANE_Y) for seed in range(8)]
+    return [f for f in out if f.crossing_time is not None]
+
+
+def test_hitting_point_150ms_before_the_plane(bench, cfg, flights):
+    assert len(flights) >= 6
+    results = [bench.replay_brain(cfg, f, PLANE_Y, lead_times=(0.15,)) for f in flights]
+    preds = [r["pred"][0.15] for r in results]
+    assert all(p is not None for p in preds)
+    pos = np.array([p[0] for p in preds])
+    timing = np.array([p[1] for p in preds])
+    assert np.median(pos) <= 0.015
+    assert pos.max() <= 0.04
+    assert np.median(timing) <= 0.005
+
+
+def _replay_errors(cfg, flight, drop):
+    """Filter position error against truth at every fused frame, with detections removed by ``drop``."""
+    tracker = Tracker(cfg)
+    errs = []
+    for f in sorted(flight.frames, key=lambda f: f.delivery_time):
+        kept = tuple(m for m in f.detections if not drop(m))
+        if tracker.process(Frame(f.capture_time, f.delivery_time, kept)) or tracker.filter.tracking:
+            if tracker.filter.time is None:
+                continue
+            k = round((f.capture_time - flight.times[0]) / cfg.physics.timestep)
+            tracker.filter.predict(f.capture_time)
+            errs.append((f.capture_time, np.linalg.norm(tracker.filter.position - flight.pos[k])))
+    return np.array(errs)
+
+
+@pytest.mark.parametrize("cameras", [{0}, {0, 1, 2, 3}], ids=["one camera", "all cameras"])
+def test_tracking_survives_100ms_without_cameras(cfg, flights, cameras):
+    """A camera (or, harder, the whole rig) lost for 100 ms around the bounce: error < 3 cm, then recovered."""
+    for flight in flights[:4]:
+        t0 = flight.times[0] + 0.40
+
+        def drop(m, t0=t0):
+            return m.camera in cameras and t0 <= m.capture_time < t0 + 0.1
+
+        errs = _replay_errors(cfg, flight, drop)
+        tracked = errs[errs[:, 0] > flight.times[0] + 0.15]
+        assert tracked[:, 1].max() < 0.03
+        after = errs[(errs[:, 0] > t0 + 0.15) & (errs[:, 0] < flight.crossing_time)]
+        assert np.median(after[:, 1]) < 0.005
+
+
+def _points(model, state, t0, duration, sigma, rng):
+    traj = ballistics.propagate(state.pos, state.vel, state.spin, duration, model, dt=0.005)
+    cov = np.eye(3) * sigma**2
+    return traj, [Point3(x + rng.normal(0, sigma, 3), cov, (0, 1, 2, 3), t0 + t, 0.5)
+                  for t, x in zip(traj.times, traj.positions)]
+
+
+def test_outlier_gated_and_new_ball_picked_up(cfg):
+    model = ballistics.from_config(cfg)
+    rng = np.random.default_rng(5)
+    filt = BallFilter(cfg.perception, model)
+    launcher = Launcher(cfg.launcher)
+    traj_a, pts_a = _points(model, launcher.sample(1), 0.0, 0.5, 0.002, rng)
+    for p in pts_a[:60]:
+        filt.update(p)
+    # a false point 15 cm off, reported as precise: gated, estimate untouched
+    bad = dataclasses.replace(pts_a[60], position=pts_a[60].position + [0.0, 0.0, 0.15])
+    assert not filt.update(bad)
+    assert np.linalg.norm(filt.position - traj_a.positions[60]) < 0.01
+    # a new ball appears elsewhere while the old track is fresh: after a few inconsistent points, a new track
+    traj_b, pts_b = _points(model, launcher.sample(2), pts_a[60].time + 0.005, 0.4, 0.002, rng)
+    for p in pts_b:
+        p.position[0] += 0.5
+        filt.update(p)
+    assert filt.n_inits == 2
+    truth_b = traj_b.positions[-1] + [0.5, 0.0, 0.0]
+    assert np.linalg.norm(filt.position - truth_b) < 0.01
+
+
+def test_racket_contact_resets_the_velocity_by_the_mirror_law(cfg):
+    model = ballistics.from_config(cfg)
+    rng = np.random.default_rng(9)
+    filt = BallFilter(cfg.perception, model)
+    ball = Launcher(cfg.launcher).sample(3)
+    c = ballistics.plane_crossing(ball.pos, ball.vel, ball.spin, model, PLANE_Y)
+    _, pts = _points(model, ball, 0.0, c.time - 0.03, 0.002, rng)
+    for p in pts:
+        filt.update(p)
+    normal = np.array([0.0, 1.0, 0.3]) / np.linalg.norm([0.0, 1.0, 0.3])
+    racket_v = np.array([0.0, 2.0, 0.5])
+    # the brain's racket, placed (from its own kinematics) where the ball will be at the crossing
+    assert not filt.racket_contact(c.time - 0.02, c.position, normal, racket_v, 0.076)
+    assert filt.racket_contact(c.time, c.position, normal, racket_v, 0.076)
+    expected = ballistics.racket_rebound(c.velocity, racket_v, normal, model.racket_cor)
+    assert filt.velocity == pytest.approx(expected, abs=0.1)
+    assert filt.velocity[1] > 0  # going back to the opponent
+
+
+def test_crossing_prediction_covariance_is_consistent(cfg):
+    """The predicted time spread is of the size of the actual error (within a factor of a few)."""
+    model = ballistics.from_config(cfg)
+    rng = np.random.default_rng(2)
+    ratios = []
+    for seed in range(10):
+        ball = Launcher(cfg.launcher).sample(seed)
+        truth = ballistics.plane_crossing(ball.pos, ball.vel, ball.spin, model, PLANE_Y)
+        filt = BallFilter(cfg.perception, model)
+        _, pts = _points(model, ball, 0.0, truth.time - 0.2, 0.003, rng)
+        for p in pts:
+            filt.update(p)
+        pred = filt.predict_crossing(PLANE_Y)
+        ratios.append(abs(pred.time - truth.time) / pred.time_std)
+    assert np.median(ratios) < 3.0
+    assert pred.position[1] == pytest.approx(PLANE_Y)

@@ -1,0 +1,76 @@
+"""Perception: what the robot knows of the ball, from camera pixels only (DESIGN.md, the rule of honesty).
+
+World side: `CameraRig.capture` (or `rendered.RenderedRig.capture`) turns the true ball into delayed pixel
+frames; nothing else here sees ground truth. Brain side: `Tracker` triangulates each delivered frame and feeds
+the contact-aware `BallFilter`, which predicts the crossing of the virtual hitting plane.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from wam_tt import ballistics
+from wam_tt.perception.ball_filter import BallFilter, CrossingPrediction
+from wam_tt.perception.cameras import (
+    Camera,
+    CameraRig,
+    DelayLine,
+    Frame,
+    Measurement,
+    Occluders,
+    cameras_from_config,
+)
+from wam_tt.perception.triangulation import Point3, Triangulator
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from wam_tt.config import Config
+
+__all__ = [
+    "BallFilter",
+    "Camera",
+    "CameraRig",
+    "CrossingPrediction",
+    "DelayLine",
+    "Frame",
+    "Measurement",
+    "Occluders",
+    "Point3",
+    "Tracker",
+    "Triangulator",
+    "cameras_from_config",
+    "make_rig",
+]
+
+
+class Tracker:
+    """The brain's ball perception: frames in (as delivered), filtered ball state and plane predictions out."""
+
+    def __init__(self, cfg: Config):
+        p = cfg.perception
+        self.cameras = cameras_from_config(p)
+        self.triangulator = Triangulator(self.cameras, p.reprojection_threshold, p.pixel_noise)
+        self.filter = BallFilter(p, ballistics.from_config(cfg))
+        self.last_point: Point3 | None = None
+
+    def process(self, frame: Frame) -> bool:
+        """Triangulate one delivered frame and fuse it; True if it updated the estimate."""
+        point = self.triangulator.triangulate(frame.detections)
+        self.last_point = point
+        return point is not None and self.filter.update(point)
+
+    def predict_crossing(self, plane_y: float, direction: int = -1) -> CrossingPrediction | None:
+        return self.filter.predict_crossing(plane_y, direction)
+
+    def racket_contact(self, t: float, centre, normal, velocity, radius: float) -> bool:
+        return self.filter.racket_contact(t, centre, normal, velocity, radius)
+
+
+def make_rig(cfg: Config, rng: np.random.Generator):
+    """The world-side rig the configuration asks for: projected (fast) or rendered (perception.rendered)."""
+    if cfg.perception.rendered:
+        from wam_tt.perception.rendered import RenderedRig  # lazily: it needs an OpenGL context
+
+        return RenderedRig(cfg.perception, rng)
+    return CameraRig(cfg.perception, rng)

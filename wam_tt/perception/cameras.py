@@ -1,0 +1,189 @@
+"""The four-camera rig: calibration (brain side) and frame capture (world side).
+
+Two halves with one seam between them:
+
+* Brain side: `Camera` (a calibrated pinhole: intrinsics and extrinsics, as a real calibration would give),
+  `Measurement` and `Frame` (what a camera delivers: a pixel and the capture time stamp, nothing else).
+* World side: `CameraRig.capture(true_ball_pos, time, occluders)` is the only place where ground truth enters
+  perception. It projects the true ball centre, adds pixel noise, drops frames, invents false blobs, checks
+  occlusion by ray casting in the world's MuJoCo model (`Occluders`), and stamps the frame with its capture and
+  delivery times. `DelayLine` holds frames until their delivery time, so the brain sees them late, as RTblob did.
+
+Camera frame convention (OpenCV): x right, y down (image rows), z forward along the optical axis; image up is
+world +z (cameras are levelled).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from wam_tt.config import PerceptionConfig
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A calibrated pinhole camera. ``rotation`` rows are the camera axes (right, down, forward) in world."""
+
+    index: int
+    position: np.ndarray
+    rotation: np.ndarray
+    focal: float
+    width: int
+    height: int
+
+    @classmethod
+    def look_at(cls, index: int, position, target, focal: float, width: int, height: int) -> Camera:
+        pos = np.asarray(position, dtype=float)
+        fwd = np.asarray(target, dtype=float) - pos
+        fwd /= np.linalg.norm(fwd)
+        right = np.cross(fwd, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        down = np.cross(fwd, right)
+        return cls(index, pos, np.array([right, down, fwd]), float(focal), int(width), int(height))
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        """Principal point [px]: the image centre."""
+        return 0.5 * self.width, 0.5 * self.height
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        cx, cy = self.centre
+        return np.array([[self.focal, 0.0, cx], [0.0, self.focal, cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def projection(self) -> np.ndarray:
+        """P = K [R | -R c] (3 × 4)."""
+        return self.intrinsics @ np.hstack([self.rotation, -(self.rotation @ self.position)[:, None]])
+
+    def project(self, point) -> tuple[float, float, float]:
+        """Pixel (u, v) of a world point and its depth along the optical axis (≤ 0: behind the camera)."""
+        pc = self.rotation @ (np.asarray(point, dtype=float) - self.position)
+        cx, cy = self.centre
+        z = float(pc[2])
+        if z <= 0:
+            return math.nan, math.nan, z
+        return self.focal * pc[0] / z + cx, self.focal * pc[1] / z + cy, z
+
+    def in_image(self, u: float, v: float) -> bool:
+        return 0.0 <= u < self.width and 0.0 <= v < self.height
+
+
+def cameras_from_config(cfg: PerceptionConfig, width: int | None = None, height: int | None = None) -> list[Camera]:
+    """The rig's calibration from the configuration. A smaller image (rendered mode) scales the focal length."""
+    w = cfg.width if width is None else width
+    h = cfg.height if height is None else height
+    focal = cfg.focal_length * w / cfg.width
+    return [Camera.look_at(i, c[:3], c[3:], focal, w, h) for i, c in enumerate(cfg.cameras)]
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """One camera's detection of a ball-like blob: its pixel centre and the capture time stamp."""
+
+    camera: int
+    u: float
+    v: float
+    capture_time: float
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """The detections of one synchronised exposure (possibly none), delivered at ``delivery_time``."""
+
+    capture_time: float
+    delivery_time: float
+    detections: tuple[Measurement, ...]
+
+
+class Occluders:
+    """World side: ray casts in the world's MuJoCo model, the ball's own body excluded.
+
+    Every visible geom blocks the line of sight (arm, racket, net, table, launcher); the ball counts as occluded
+    when the ray from the camera centre to the ball centre hits anything before it.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, ball_body: int):
+        import mujoco  # only the world side needs MuJoCo
+
+        self._ray = mujoco.mj_ray
+        self.model, self.data, self.ball_body = model, data, ball_body
+        self._geomid = np.zeros(1, dtype=np.int32)
+
+    def blocked(self, origin: np.ndarray, target: np.ndarray) -> bool:
+        # vec = target - origin, so the hit distance is in units of the camera-ball distance: < 1 means in front
+        x = self._ray(self.model, self.data, origin, target - origin, None, 1, self.ball_body, self._geomid)
+        return 0.0 <= x < 1.0
+
+
+class CameraRig:
+    """World side of the cameras: true ball centre in, noisy delayed pixel detections out."""
+
+    def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator):
+        self.cfg = cfg
+        self.cameras = cameras_from_config(cfg)
+        self.rng = rng
+        self.period = 1.0 / cfg.rate
+        # stacked calibrations: the four projections of a frame are one small matrix product
+        self._rot = np.array([c.rotation for c in self.cameras])
+        self._pos = np.array([c.position for c in self.cameras])
+        self._origins = [c.position.copy() for c in self.cameras]
+
+    def capture(self, true_ball_pos, time: float, occluders: Occluders | None = None) -> Frame:
+        """One exposure at ``time`` of the ball whose true centre is ``true_ball_pos`` (world side only)."""
+        cfg, rng = self.cfg, self.rng
+        n = len(self.cameras)
+        pos = np.asarray(true_ball_pos, dtype=float)
+        pc = np.einsum("kij,kj->ki", self._rot, pos - self._pos)
+        draws = rng.random((n, 3))
+        noise = rng.standard_normal((n, 2)) * cfg.pixel_noise
+        w, h, f = self.cameras[0].width, self.cameras[0].height, self.cameras[0].focal
+        detections = []
+        for k in range(n):
+            if draws[k, 0] < cfg.outlier_rate:
+                # a false blob (a reflection, a shirt): anywhere in the image, and it replaces the ball
+                detections.append(Measurement(k, float(draws[k, 1] * w), float(draws[k, 2] * h), time))
+                continue
+            if draws[k, 0] < cfg.outlier_rate + cfg.dropout_rate:
+                continue
+            x, y, z = pc[k]
+            if z <= 0:
+                continue
+            u = f * x / z + 0.5 * w + noise[k, 0]
+            v = f * y / z + 0.5 * h + noise[k, 1]
+            if not (0.0 <= u < w and 0.0 <= v < h):
+                continue
+            if occluders is not None and occluders.blocked(self._origins[k], pos):
+                continue
+            detections.append(Measurement(k, float(u), float(v), time))
+        delay = cfg.latency + cfg.latency_jitter * float(rng.random())
+        return Frame(time, time + delay, tuple(detections))
+
+
+class DelayLine:
+    """Frames in flight between the cameras and the brain, released in delivery order."""
+
+    def __init__(self) -> None:
+        self._heap: list[tuple[float, int, Frame]] = []
+        self._count = 0
+
+    def push(self, frame: Frame) -> None:
+        heapq.heappush(self._heap, (frame.delivery_time, self._count, frame))
+        self._count += 1
+
+    def pop_ready(self, now: float) -> list[Frame]:
+        out = []
+        while self._heap and self._heap[0][0] <= now + 1e-12:
+            out.append(heapq.heappop(self._heap)[2])
+        return out
+
+    def __len__(self) -> int:
+        return len(self._heap)
