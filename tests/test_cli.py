@@ -23,8 +23,8 @@ def test_trial_prints_the_json_of_the_contract(scenario):
     data = json.loads(run.stdout.strip().splitlines()[-1])
     assert TRIAL_KEYS <= set(data)
     assert data["seed"] == 3 and data["scenario"] == scenario
-    # the arm only holds its rest posture until the closed loop exists: nothing is hit
-    assert data["outcome"] == "missed" and data["hit"] is False and data["returned"] is False
+    assert data["outcome"] in {"returned", "hit", "missed", "net", "out", "sim_error"}
+    assert isinstance(data["hit"], bool) and data["returned"] == (data["outcome"] == "returned")
     assert data["sim_s"] > 0.5 and data["wall_s"] > 0
 
 

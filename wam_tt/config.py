@@ -116,6 +116,30 @@ class HangingConfig:
     anchor: tuple[float, float, float] = _spec((0.35, -1.95, 2.0), doc="ceiling point of the string [m]")
     string_length: float = _spec(0.95, lo=0.05, hi=2.0, doc="[m]")
     enabled: bool = _spec(False, doc="attach the string (the hanging scenario turns it on)")
+    disc_radius: float = _spec(0.25, lo=0.0, hi=1.0,
+                               doc="trial seeds spread the ball over a disc of this radius across the table [m]")
+    racket_velocity: tuple[float, float, float] = _spec((0.0, 2.0, 0.6),
+                                                        doc="desired racket velocity at the hit [m/s]")
+
+
+@dataclass(frozen=True)
+class StrategyConfig:
+    """The planner and the movement stages (wam_tt.strategy)."""
+
+    plane_y: float = _spec(-2.0, lo=-10.0, hi=0.0, doc="virtual hitting plane y = const in front of the robot [m]")
+    target: tuple[float, float] = _spec((0.0, 0.685), doc="landing point on the opponent's half (x, y) [m]")
+    landing_time: float = _spec(0.8, lo=0.2, hi=3.0, doc="flight time from racket to landing [s] (MPI: 0.8)")
+    net_clearance: float = _spec(0.04, lo=0.0, hi=1.0, doc="margin of the ball above the net [m]")
+    max_racket_speed: float = _spec(6.0, lo=0.0, lo_open=True, doc="fastest racket the planner asks for [m/s]")
+    max_joint_speed: float = _spec(10.0, lo=0.0, lo_open=True, doc="fastest joint hitting velocity [rad/s] (MPI)")
+    min_time_to_hit: float = _spec(0.15, lo=0.0, doc="no new plan closer than this to the hit [s]")
+    strike_time: float = _spec(0.4, lo=0.05, hi=2.0, doc="duration of the hitting primitive [s]")
+    swing_back_time: float = _spec(0.5, lo=0.05, hi=2.0, doc="duration of the swing back [s]")
+    return_time: float = _spec(1.0, lo=0.05, hi=5.0, doc="return to the rest posture [s] (MPI: 1 s)")
+    static_points: int = _spec(10, lo=1, hi=1000,
+                               doc="hanging ball: triangulated points averaged before it is planned for")
+    demonstration: str = _spec("models/demos/forehand.npz",
+                               doc="strike demonstration, relative to the package root or absolute")
 
 
 @dataclass(frozen=True)
@@ -178,6 +202,7 @@ class Config:
     launcher: LauncherConfig = field(default_factory=LauncherConfig)
     hanging: HangingConfig = field(default_factory=HangingConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
+    strategy: StrategyConfig = field(default_factory=StrategyConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
     def replace(self, **sections: Any) -> Config:
@@ -392,12 +417,19 @@ def _toml_value(value: Any) -> str:
     return str(value)
 
 
-def to_toml(cfg: Config) -> str:
-    """The resolved configuration as TOML; `load` of this text gives back an equal Config."""
+def to_toml(cfg: Config, with_docs: bool = False) -> str:
+    """The resolved configuration as TOML; `load` of this text gives back an equal Config.
+
+    With `with_docs` every key is preceded by its documentation as a comment (configs/default.toml).
+    """
+    docs = {key: doc for key, _, doc in describe()}
     lines = []
     for section, values in to_dict(cfg).items():
         lines.append(f"[{section}]")
-        lines += [f"{key} = {_toml_value(v)}" for key, v in values.items()]
+        for key, v in values.items():
+            if with_docs and docs.get(f"{section}.{key}"):
+                lines.append(f"# {docs[f'{section}.{key}']}")
+            lines.append(f"{key} = {_toml_value(v)}")
         lines.append("")
     return "\n".join(lines)
 

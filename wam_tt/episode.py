@@ -1,41 +1,50 @@
 """One trial: the world and the robot's brain stepped at their own rates, judged from ground truth.
 
-Until the closed loop exists (strategy, primitives on the arm) the brain holds its rest posture by inverse
-dynamics (gravity compensation plus PD) from its joint encoders, and the ball flies past: the outcome is
-`missed` unless the ball happens to meet the racket.
+Physics at 1/h (1 kHz), control at `robot.control_rate` (500 Hz), cameras at `perception.rate` (200 Hz) with
+their latency. The world side captures camera frames from the true ball and delivers them late; the brain gets
+only those frames and its joint encoders (strategy.brain). The judge and the metrics read ground truth.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from wam_tt.config import Config, ConfigError
-from wam_tt.robot.control import InverseDynamicsController
-from wam_tt.robot.model import RobotModel
+from wam_tt.perception import DelayLine, Occluders, make_rig
+from wam_tt.strategy import demonstration
+from wam_tt.strategy.brain import Brain
+from wam_tt.strategy.hitting import speed_and_angle_error
 from wam_tt.world import scene as scene_mod
 from wam_tt.world.judge import Judge, Verdict
-from wam_tt.world.launcher import BallState, Launcher, Replay, load_ball_states
+from wam_tt.world.launcher import BallState, Launcher, Replay, load_ball_states, trial_rng
 from wam_tt.world.sim import SimulationError, World
 
 SCENARIOS = ("launcher", "hanging", "replay")
-DEFAULT_BALL_STATES = Path(__file__).resolve().parent.parent / "data" / "real_serves.json"
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_BALL_STATES = PACKAGE_ROOT / "data" / "real_serves.json"
 
 
 @dataclass
 class Episode:
-    """What happened, at the control rate: times [s], joint positions, velocities and torques, true ball."""
+    """What happened, at the control rate: the world's truth beside what the brain did and thought."""
 
-    time: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    torque: np.ndarray
-    ball_pos: np.ndarray
+    time: np.ndarray          # (T,) [s]
+    q: np.ndarray             # (T, n) measured joint positions
+    qd: np.ndarray            # (T, n)
+    q_des: np.ndarray         # (T, n) desired
+    qd_des: np.ndarray
+    torque: np.ndarray        # (T, n) commanded (after saturation)
+    ball_pos: np.ndarray      # (T, 3) true ball centre
+    estimate: np.ndarray      # (T, 3) the filter's ball position (NaN when not tracking)
+    stages: list[tuple[float, str]]
     verdict: Verdict
 
 
@@ -53,7 +62,6 @@ class TrialResult:
     prediction_error_m: float | None
     sim_s: float
     wall_s: float
-    torque_saturation: float
     extra: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
@@ -71,8 +79,28 @@ def scenario_config(cfg: Config, scenario: str) -> Config:
     return cfg
 
 
-# a Config is frozen and hashable: trials of one configuration share one compiled scene
+# a Config is frozen and hashable: trials of one configuration share one compiled scene and demonstration
 _scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
+
+
+@functools.lru_cache(maxsize=4)
+def _demonstration(path: str) -> demonstration.Demonstration:
+    p = Path(path)
+    if not p.is_absolute():
+        p = PACKAGE_ROOT / p
+    try:
+        return demonstration.load(p)
+    except ValueError as exc:
+        raise ConfigError(f"strategy.demonstration: {exc}") from None
+
+
+def hanging_ball(cfg: Config, seed: int) -> tuple[np.ndarray, float]:
+    """String anchor and length of trial `seed`: the ball spread uniformly over a disc across the table."""
+    u = trial_rng(seed).random(2)
+    r, phi = cfg.hanging.disc_radius * math.sqrt(u[0]), 2 * math.pi * u[1]
+    dx, dz = r * math.cos(phi), r * math.sin(phi)
+    anchor = np.array(cfg.hanging.anchor) + np.array([dx, 0.0, 0.0])
+    return anchor, cfg.hanging.string_length - dz
 
 
 def initial_ball(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None) -> BallState:
@@ -80,14 +108,8 @@ def initial_ball(cfg: Config, scenario: str, seed: int, ball_states: list[BallSt
         return Launcher(cfg.launcher).sample(seed)
     if scenario == "replay":
         return Replay(ball_states or load_ball_states(DEFAULT_BALL_STATES, cfg.table.height)).sample(seed)
-    anchor = np.array(cfg.hanging.anchor)
-    return BallState(pos=anchor - np.array([0.0, 0.0, cfg.hanging.string_length]), vel=np.zeros(3),
-                     spin=np.zeros(3))
-
-
-def default_target(cfg: Config) -> list[float]:
-    """The middle of the opponent's half (MPI: centre line, three quarters of the table from the robot)."""
-    return [0.0, cfg.table.length / 4]
+    anchor, length = hanging_ball(cfg, seed)
+    return BallState(pos=anchor - np.array([0.0, 0.0, length]), vel=np.zeros(3), spin=np.zeros(3))
 
 
 def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None = None,
@@ -96,32 +118,48 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     cfg = scenario_config(cfg, scenario)
     scene = _scene_for(cfg)
     world = World(cfg, scene)
-    robot = RobotModel.from_config(cfg.robot, cfg.racket)
-    controller = InverseDynamicsController(robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd))
-    rest = np.array(cfg.robot.rest_posture)
-    if rest.shape != (robot.nq,):
-        raise ConfigError(f"robot.rest_posture: expected {robot.nq} joint angles, got {rest.size}")
-    world.reset(initial_ball(cfg, scenario, seed, ball_states), rest)
+    demo = _demonstration(cfg.strategy.demonstration)
+    brain = Brain(cfg, demo, task="hanging" if scenario == "hanging" else "rally")
+    if scenario == "hanging":
+        scene_mod.place_string(world.model, *hanging_ball(cfg, seed))
+    world.reset(initial_ball(cfg, scenario, seed, ball_states), brain.rest)
     judge = Judge(scene)
+    rig = make_rig(cfg, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xCA,))))
+    occluders = Occluders(world.model, world.data, scene.ball_body)
+    frames_in_flight = DelayLine()
 
-    substeps = control_substeps(cfg)
-    n_ticks = round(cfg.trial.duration * cfg.robot.control_rate)
-    zeros = np.zeros(robot.nq)
-    log_t, log_q, log_qd, log_tau, log_ball = [], [], [], [], []
+    h = world.timestep
+    substeps = int(round(1.0 / (cfg.robot.control_rate * h)))
+    camera_every = 1.0 / cfg.perception.rate
+    next_capture = 0.0
+    n_ticks = int(round(cfg.trial.duration * cfg.robot.control_rate))
+    truth_t, truth_pos = [], []
+    metrics = _HitMetrics()
+    log_q, log_qd = [], []
     outcome_override = None
     try:
         for _ in range(n_ticks):
+            t = world.time
             q, qd = world.encoders()
-            tau = controller.torque(q, qd, rest, zeros, zeros)
+            tau = brain.tick(t, q, qd, frames_in_flight.pop_ready(t), keep_log=keep_episode)
+            metrics.joints(q, qd, brain, world.model)
             if keep_episode:
-                log_t.append(world.time)
                 log_q.append(q)
                 log_qd.append(qd)
-                log_tau.append(tau)
-                log_ball.append(world.ball_truth().pos)
             for _ in range(substeps):
                 world.step(tau)
-                judge.observe(world.model, world.data, world.time)
+                now = world.time
+                truth_t.append(now)
+                truth_pos.append(world.ball_truth().pos)
+                n_events = len(judge.events)
+                judge.observe(world.model, world.data, now)
+                if len(judge.events) > n_events:
+                    metrics.on_events(judge.events[n_events:], world, brain)
+                if now >= next_capture - 1e-9:
+                    # the rays must see the arm where it is now, not before the step
+                    mujoco.mj_kinematics(world.model, world.data)
+                    frames_in_flight.push(rig.capture(truth_pos[-1], now, occluders))
+                    next_capture += camera_every
             if judge.decided:
                 break
     except SimulationError:
@@ -129,18 +167,85 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     verdict = judge.verdict()
     if outcome_override:
         verdict.outcome, verdict.returned = outcome_override, False
+    truth = (np.array(truth_t), np.array(truth_pos))
+    plan = metrics.plan_at_hit or brain.supervisor.plan
     result = TrialResult(
         seed=seed, scenario=scenario, outcome=verdict.outcome, hit=verdict.hit, returned=verdict.returned,
-        landing_xy=list(verdict.landing_xy) if verdict.landing_xy else None, target_xy=default_target(cfg),
-        hit_time_s=verdict.hit_time, racket_velocity_error=None, prediction_error_m=None,
-        sim_s=world.time, wall_s=time.perf_counter() - wall0, torque_saturation=controller.saturation_fraction)
+        landing_xy=list(verdict.landing_xy) if verdict.landing_xy else None,
+        target_xy=[float(v) for v in (plan.target if plan is not None and scenario != "hanging"
+                                      else cfg.strategy.target)],
+        hit_time_s=verdict.hit_time, racket_velocity_error=metrics.racket_velocity_error,
+        prediction_error_m=_prediction_error(plan, verdict, truth),
+        sim_s=world.time, wall_s=time.perf_counter() - wall0,
+        extra=metrics.summary(brain, verdict))
     episode = None
     if keep_episode:
-        episode = Episode(time=np.array(log_t), q=np.array(log_q), qd=np.array(log_qd), torque=np.array(log_tau),
-                          ball_pos=np.array(log_ball), verdict=verdict)
+        log = brain.log
+        estimate = np.array([e if e is not None else np.full(3, np.nan) for e in log.estimate])
+        ticks = np.searchsorted(truth[0], np.array(log.time) - 1e-9)
+        episode = Episode(time=np.array(log.time), q=np.array(log_q), qd=np.array(log_qd), q_des=np.array(log.q_des),
+                          qd_des=np.array(log.qd_des), torque=np.array(log.torque),
+                          ball_pos=truth[1][np.minimum(ticks, len(truth[1]) - 1)], estimate=estimate,
+                          stages=[(s.start, s.name) for s in brain.supervisor.log.stages], verdict=verdict)
     return result, episode
 
 
-def control_substeps(cfg: Config) -> int:
-    """Physics steps per control period (config validation ensures it is a whole number)."""
-    return round(1.0 / (cfg.robot.control_rate * cfg.physics.timestep))
+class _HitMetrics:
+    """Figures of the strike from ground truth: racket velocity at contact, joint peaks, limits."""
+
+    def __init__(self) -> None:
+        self.racket_velocity_error: float | None = None
+        self.racket_speed_error: float | None = None
+        self.racket_angle_error: float | None = None
+        self.racket_velocity: list[float] | None = None
+        self.plan_at_hit = None
+        self.peak_qd = 0.0
+        self.limit_violation = 0.0
+        self._vel = np.zeros(6)
+
+    def joints(self, q, qd, brain: Brain, model) -> None:
+        self.peak_qd = max(self.peak_qd, float(np.max(np.abs(qd))))
+        r = brain.robot
+        self.limit_violation = max(self.limit_violation, float(np.max(np.maximum(r.q_min - q, q - r.q_max))))
+
+    def on_events(self, events, world: World, brain: Brain) -> None:
+        for event in events:
+            if event.kind != "racket" or self.plan_at_hit is not None:
+                continue
+            plan = brain.supervisor.plan
+            self.plan_at_hit = plan
+            m, d = world.model, world.data
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, m.site("racket_centre").id, self._vel, 0)
+            actual = self._vel[3:].copy()
+            self.racket_velocity = actual.tolist()
+            if plan is not None:
+                desired = plan.racket_vel
+                self.racket_velocity_error = float(np.linalg.norm(actual - desired) / np.linalg.norm(desired))
+                speed, angle = speed_and_angle_error(actual, desired)
+                self.racket_speed_error, self.racket_angle_error = speed, math.degrees(angle)
+
+    def summary(self, brain: Brain, verdict: Verdict) -> dict:
+        return {
+            "torque_saturation": brain.controller.saturation_fraction,
+            "racket_speed_error": self.racket_speed_error,
+            "racket_angle_error_deg": self.racket_angle_error,
+            "racket_velocity_at_hit": self.racket_velocity,
+            "desired_racket_velocity": (self.plan_at_hit.racket_vel.tolist() if self.plan_at_hit is not None
+                                        else None),
+            "peak_joint_speed": self.peak_qd,
+            "peak_desired_joint_acceleration": brain.peak_qdd_des,
+            "joint_limit_violation_rad": max(self.limit_violation, 0.0),
+            "plans": len(brain.supervisor.log.plans),
+            "stages": [s.name for s in brain.supervisor.log.stages],
+        }
+
+
+def _prediction_error(plan, verdict: Verdict, truth) -> float | None:
+    """Predicted vs. true ball centre at the moment of the hit (racket contact, or the planned time if none)."""
+    if plan is None or len(truth[0]) == 0:
+        return None
+    t_hit = verdict.hit_time if verdict.hit_time is not None else plan.time
+    # the plan predicts the ball at plan.time; over the last few ms before it the ball flies straight
+    predicted = plan.ball_pos - plan.ball_vel_in * (plan.time - t_hit)
+    i = int(np.clip(np.searchsorted(truth[0], t_hit), 0, len(truth[0]) - 1))
+    return float(np.linalg.norm(truth[1][i] - predicted))

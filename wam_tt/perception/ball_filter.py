@@ -257,10 +257,12 @@ class BallFilter:
         """
         if not self.tracking or t < self.time:
             return False
-        self.predict(t)
+        # look ahead on a copy: the estimate itself stays at its last frame's capture time, so frames still in
+        # flight (captured before t, delivered after it) are not refused as stale
+        ahead, _ = self._propagate(self.kf.x[:, 0], t - self.time) if t > self.time else (self.kf.x[:, 0], False)
         n = np.asarray(normal, dtype=float)
         n = n / np.linalg.norm(n)
-        rel = self.kf.x[:3, 0] - np.asarray(centre, dtype=float)
+        rel = ahead[:3] - np.asarray(centre, dtype=float)
         side = float(rel @ n)
         lateral = float(np.linalg.norm(rel - side * n))
         crossed = self._last_racket_side is not None and side * self._last_racket_side < 0
@@ -268,6 +270,7 @@ class BallFilter:
         touching = abs(side) < self.model.radius + _RACKET_HALF_THICKNESS or crossed
         if not (touching and lateral < radius + self.model.radius):
             return False
+        self.predict(t)
         v_out = ballistics.racket_rebound(self.kf.x[3:6, 0], velocity, n, self.model.racket_cor)
         self.kf.x[3:6, 0] = v_out
         self.kf.x[6:, 0] = 0.0

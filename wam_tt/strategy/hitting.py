@@ -143,6 +143,31 @@ class HittingPlanner:
                            landing_time=t_flight, q=ik.q, qd=qd, fallback=fallback)
 
 
+    def plan_static(self, hit_time: float, ball_pos: np.ndarray, racket_vel: np.ndarray, q_now: np.ndarray
+                    ) -> HittingPlan | None:
+        """A plan for a ball at rest (the hanging ball): meet it at `hit_time` with the racket velocity given.
+
+        The face is turned to the velocity (a head-on hit), so the ball leaves along it at (1 + e) times its
+        speed.
+        """
+        racket_vel = np.asarray(racket_vel, dtype=float)
+        speed = float(np.linalg.norm(racket_vel))
+        if speed == 0 or speed > self.params.max_racket_speed:
+            return None
+        normal = racket_vel / speed
+        ik = self.ik.solve(ball_pos, normal, q_now)
+        if not ik.converged:
+            return None
+        qd = self.ik.joint_velocity(ik.q, racket_vel)
+        if np.max(np.abs(qd)) > self.params.max_joint_speed:
+            return None
+        zero = np.zeros(3)
+        vout = ballistics.racket_rebound(zero, racket_vel, normal, self.model.racket_cor)
+        return HittingPlan(time=hit_time, ball_pos=np.asarray(ball_pos, float), ball_vel_in=zero, ball_vel_out=vout,
+                           normal=normal, racket_vel=racket_vel, target=np.full(2, np.nan), landing_time=np.nan,
+                           q=ik.q, qd=qd)
+
+
 def speed_and_angle_error(actual: np.ndarray, desired: np.ndarray) -> tuple[float, float]:
     """Relative speed error and direction error [rad] of a velocity against the desired one."""
     sa, sd = float(np.linalg.norm(actual)), float(np.linalg.norm(desired))

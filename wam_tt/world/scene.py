@@ -140,6 +140,12 @@ def _add_string(spec: mujoco.MjSpec, cfg: Config) -> None:
     tendon.wrap_site("ball_centre")
 
 
+def place_string(model: mujoco.MjModel, anchor: np.ndarray, length: float) -> None:
+    """Move the hanging ball's string to another ceiling point and length, without recompiling the scene."""
+    model.site_pos[model.site("string_anchor").id] = anchor
+    model.tendon_range[model.tendon(STRING).id] = (0.0, length)
+
+
 def _add_pair(spec: mujoco.MjSpec, geom: str, other: str, cor: float, friction: float, cfg: Config) -> None:
     h = cfg.physics.timestep
     spec.add_pair(geomname1=BALL, geomname2=other, condim=3 if friction > 0 else 1,

@@ -1,0 +1,112 @@
+"""The robot's brain: delivered camera frames and joint encoders in, joint torques out.
+
+It composes perception (triangulation and the ball filter), the hitting planner, the supervisor with its hitting
+primitive, and inverse-dynamics control. This is the honesty boundary of DESIGN.md: nothing here receives the
+simulator's ball state, only `Frame`s of pixel detections and the arm's own joint angles and velocities.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wam_tt import ballistics
+from wam_tt.config import Config
+from wam_tt.perception import Frame, Tracker
+from wam_tt.robot.control import InverseDynamicsController
+from wam_tt.robot.ik import RacketIK
+from wam_tt.robot.model import RobotModel
+from wam_tt.strategy.demonstration import Demonstration
+from wam_tt.strategy.hitting import HittingParams, HittingPlan, HittingPlanner
+from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
+
+TASKS = ("rally", "hanging")
+
+
+@dataclass
+class BrainLog:
+    """What the brain thought, at the control rate (for the recorder and the metrics)."""
+
+    time: list[float] = field(default_factory=list)
+    q_des: list[np.ndarray] = field(default_factory=list)
+    qd_des: list[np.ndarray] = field(default_factory=list)
+    qdd_des: list[np.ndarray] = field(default_factory=list)
+    torque: list[np.ndarray] = field(default_factory=list)
+    estimate: list[np.ndarray | None] = field(default_factory=list)   # filtered ball position, when tracking
+
+
+class Brain:
+    def __init__(self, cfg: Config, demo: Demonstration, task: str = "rally"):
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+        self.cfg, self.task = cfg, task
+        self.robot = RobotModel.from_config(cfg.robot, cfg.racket)
+        self.rest = np.array(cfg.robot.rest_posture)
+        self.tracker = Tracker(cfg)
+        self.ball_model = ballistics.from_config(cfg)
+        s = cfg.strategy
+        self.hitting = HittingParams(plane_y=s.plane_y, target=tuple(s.target), landing_time=s.landing_time,
+                                     net_clearance=s.net_clearance, max_racket_speed=s.max_racket_speed,
+                                     max_joint_speed=s.max_joint_speed, min_time_to_hit=s.min_time_to_hit)
+        ik = RacketIK(self.robot, preferred=demo.q[demo.hit_index])
+        self.planner = HittingPlanner(self.hitting, self.ball_model, ik, cfg.table.net_height)
+        dt = 1.0 / cfg.robot.control_rate
+        self.supervisor = Supervisor(demo, self.planner, self.rest, dt,
+                                     SupervisorParams(strike_time=s.strike_time, swing_back_time=s.swing_back_time,
+                                                      return_time=s.return_time))
+        self.controller = InverseDynamicsController(self.robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd))
+        self.plan: HittingPlan | None = None
+        self.log = BrainLog()
+        self._static_points: list[np.ndarray] = []
+        self.peak_qdd_des = 0.0
+        self._lead = s.strike_time + s.swing_back_time + 0.1
+
+    # ---------------------------------------------------------------------------------------------- one tick
+    def tick(self, t: float, q: np.ndarray, qd: np.ndarray, frames: list[Frame], keep_log: bool = False
+             ) -> np.ndarray:
+        updated = False
+        for frame in frames:
+            updated |= self.tracker.process(frame)
+        centre, rot = self.robot.racket_pose(q)
+        v_racket, _ = self.robot.racket_velocity(q, qd)
+        self.tracker.racket_contact(t, centre, rot[:, 2], v_racket, self.cfg.racket.radius)
+        if self.supervisor.stage in ("await", "swing_back", "strike"):
+            new_plan = self._plan_static(t, q) if self.task == "hanging" else (
+                self._plan_rally(t, q) if updated else None)
+            if new_plan is not None:
+                self.plan = new_plan
+        elif self.supervisor.stage == "return":
+            self.plan = None
+        q_des, qd_des, qdd_des = self.supervisor.desired(t, q, qd, self.plan)
+        tau = self.controller.torque(q, qd, q_des, qd_des, qdd_des)
+        self.peak_qdd_des = max(self.peak_qdd_des, float(np.max(np.abs(qdd_des))))
+        if keep_log:
+            log = self.log
+            log.time.append(t)
+            log.q_des.append(q_des)
+            log.qd_des.append(qd_des)
+            log.qdd_des.append(qdd_des)
+            log.torque.append(tau)
+            log.estimate.append(self.tracker.filter.position if self.tracker.filter.tracking else None)
+        return tau
+
+    def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:
+        """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane."""
+        pred = self.tracker.predict_crossing(self.hitting.plane_y)
+        if pred is None or pred.velocity[1] >= 0 or pred.n_bounces > 1 or pred.time - t > self._lead:
+            return None
+        return self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
+
+    def _plan_static(self, t: float, q: np.ndarray) -> HittingPlan | None:
+        """The hanging ball: once its position is known from the cameras, one plan at the desired velocity."""
+        if self.plan is not None:
+            return None
+        point = self.tracker.last_point
+        if point is not None:
+            self._static_points.append(point.position)
+        if len(self._static_points) < self.cfg.strategy.static_points:
+            return None
+        ball = np.median(np.array(self._static_points), axis=0)
+        hit_time = t + self.cfg.strategy.swing_back_time + self.cfg.strategy.strike_time
+        return self.planner.plan_static(hit_time, ball, np.array(self.cfg.hanging.racket_velocity), q)

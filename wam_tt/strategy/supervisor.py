@@ -1,0 +1,163 @@
+"""The supervisory level: the movement stages of Mülling et al. 2010 around the hitting primitive.
+
+await ──ball coming──▶ swing back ──strike start──▶ strike ──T──▶ follow through ──▶ return ──▶ await
+
+- await: hold the rest posture until there is a plan (the brain plans once the filter sees a ball coming).
+- swing back: a quintic to the demonstration's swing-back posture, timed to end when the strike must begin.
+- strike: the acceleration-safe hitting primitive of Kober et al. 2010, learned from the demonstration's strike
+  segment; its goal (joint hitting posture), goal velocity (joint hitting velocity) and duration (time left to
+  the hit) are re-targeted at every new plan, without a jump in position or velocity (DMP.configure).
+- follow through: from the state at the hit, a quintic that brings the arm to rest (the demonstration's
+  follow-through time), instead of Kober's moving target running on: it cannot carry a joint into its stop.
+- return: a quintic back to the rest posture over `return_time` (MPI: 1 s).
+
+The supervisor sees only the current hitting plan (made by the planner from the ball filter's predictions)
+and the joint encoders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wam_tt.primitives.dmp import DMP
+from wam_tt.strategy.demonstration import Demonstration, quintic
+from wam_tt.strategy.hitting import HittingPlan, HittingPlanner
+
+STAGES = ("await", "swing_back", "strike", "follow_through", "return")
+
+
+@dataclass
+class SupervisorParams:
+    strike_time: float = 0.4           # nominal strike duration [s]; from the demonstration
+    min_strike_time: float = 0.25      # a later start than this before the hit is not attempted [s]
+    swing_back_time: float = 0.5       # [s]
+    follow_through_time: float = 0.25  # [s]
+    return_time: float = 1.0           # [s] (MPI time2return)
+    freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
+    n_weights: int = 30
+
+
+@dataclass
+class Stage:
+    name: str
+    start: float
+
+
+class _Spline:
+    """A quintic between two joint states, evaluated at absolute time."""
+
+    def __init__(self, t0: float, duration: float, start, end):
+        self.t0, self.duration, self.start, self.end = t0, max(duration, 1e-3), start, end
+
+    def __call__(self, t: float):
+        s = np.array([min(max(t - self.t0, 0.0), self.duration)])
+        p, v, a = quintic(s, self.duration, self.start, self.end)
+        return p[0], v[0], a[0]
+
+    def done(self, t: float) -> bool:
+        return t >= self.t0 + self.duration
+
+
+@dataclass
+class SupervisorLog:
+    stages: list[Stage] = field(default_factory=list)
+    plans: list[tuple[float, HittingPlan]] = field(default_factory=list)
+
+
+class Supervisor:
+    def __init__(self, demo: Demonstration, planner: HittingPlanner, rest: np.ndarray, control_dt: float,
+                 params: SupervisorParams | None = None):
+        self.params = params or SupervisorParams()
+        self.planner = planner
+        self.rest = np.asarray(rest, dtype=float)
+        self.q_min, self.q_max = planner.ik.lo, planner.ik.hi
+        self.dt = control_dt
+        n = self.rest.size
+        strike = demo.segment("strike")
+        self.q_back = demo.q[strike.start]
+        self.primitive = DMP(n, formulation="kober2010_safe", n_weights=self.params.n_weights, amplitude="unit")
+        self.primitive.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike],
+                               demo.qdd[strike])
+        self.log = SupervisorLog()
+        self.stage = "await"
+        self.plan: HittingPlan | None = None
+        self._spline: _Spline | None = None
+        self._strike_start = 0.0
+        self._zero = np.zeros(n)
+        self._enter("await", 0.0)
+
+    # ------------------------------------------------------------------------------------------------ stages
+    def _enter(self, stage: str, t: float) -> None:
+        self.stage = stage
+        self.log.stages.append(Stage(stage, t))
+
+    def _to(self, stage: str, t: float, q, qd, qdd, target, duration) -> None:
+        self._spline = _Spline(t, duration, (q, qd, qdd), target)
+        self._enter(stage, t)
+
+    def desired(self, t: float, q: np.ndarray, qd: np.ndarray, plan: HittingPlan | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired joint position, velocity and acceleration at control time t, given the latest plan."""
+        p = self.params
+        zero = self._zero
+        if self.stage == "await":
+            if plan is None or plan.time - t < p.min_strike_time:
+                return self.rest, zero, zero
+            self._adopt(plan, t)
+            start_strike = plan.time - p.strike_time
+            self._to("swing_back", t, self.rest, zero, zero, (self.q_back, zero, zero),
+                     min(p.swing_back_time, max(start_strike - t, 0.05)))
+        if self.stage == "swing_back":
+            if plan is not None:
+                self._adopt(plan, t)
+            if t >= self.plan.time - p.strike_time - 1e-9:
+                # the primitive starts from the swing-back reference, not the measured state: the reference
+                # is what the controller has been tracking, so the desired trajectory stays continuous
+                ref = self._spline(t)
+                self._start_strike(t, ref[0], ref[1])
+                return ref
+            return self._spline(t)
+        if self.stage == "strike":
+            return self._strike_step(t, plan)
+        if self._spline.done(t):
+            if self.stage == "follow_through":
+                pos, vel, acc = self._spline(t)
+                self._to("return", t, pos, vel, acc, (self.rest, zero, zero), p.return_time)
+            else:
+                self._enter("await", t)
+                self.plan = None
+                return self.rest, zero, zero
+        return self._spline(t)
+
+    def _adopt(self, plan: HittingPlan, t: float) -> None:
+        """Take a new plan, unless the hit it replaces is too close to change course."""
+        if plan is self.plan:
+            return
+        if self.plan is not None and self.plan.time - t < self.params.freeze_before_hit:
+            return
+        self.plan = plan
+        self.log.plans.append((t, plan))
+
+    def _start_strike(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        plan = self.plan
+        self._strike_start = t
+        self.primitive.configure(start=q, start_velocity=qd, goal=plan.q, goal_velocity=plan.qd,
+                                 duration=max(plan.time - t, self.params.min_strike_time * 0.5))
+        self.primitive.reset()
+        self._enter("strike", t)
+
+    def _strike_step(self, t, plan):
+        p = self.params
+        if (plan is not None and plan is not self.plan and self.plan.time - t > p.freeze_before_hit
+                and plan.time - t > p.freeze_before_hit):
+            self._adopt(plan, t)
+            self.primitive.configure(goal=plan.q, goal_velocity=plan.qd, duration=plan.time - self._strike_start)
+        y, yd, ydd = self.primitive.step(self.dt)
+        if t + self.dt >= self.plan.time - 1e-9:
+            # come to rest half the distance the hitting velocity would cover, short of the joint stops
+            stop = np.clip(y + yd * p.follow_through_time / 2, self.q_min, self.q_max)
+            self._to("follow_through", t + self.dt, y, yd, ydd, (stop, self._zero, self._zero),
+                     p.follow_through_time)
+        return y, yd, ydd
