@@ -24,7 +24,7 @@ from wam_tt.strategy.hitting import HittingParams, HittingPlanner
 from wam_tt.validation import ball_model
 
 ROOT = Path(__file__).resolve().parent.parent
-DURATIONS = (0.5, 0.4, 0.25, 1.0)        # swing back, strike, follow through, return [s] (MPI: 1 s return)
+DURATIONS = (0.5, 0.45, 0.25, 1.0)       # swing back, strike, follow through, return [s] (MPI: 1 s return)
 BACKSWING = np.array([0.05, -0.30, -0.05])  # racket offset of the swing-back posture from the hitting point [m]
 
 

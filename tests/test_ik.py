@@ -44,12 +44,30 @@ def test_redundancy_goes_to_the_preferred_posture(setup):
     assert np.linalg.norm(result.q - rest) < 0.05   # the preferred posture itself reaches this target
 
 
-def test_joint_velocity_produces_the_racket_velocity(setup):
+def test_joint_velocity_produces_the_racket_velocity_without_turning_the_face(setup):
     model, ik, rest = setup
     v = np.array([0.3, 2.0, 0.8])
-    qd = ik.joint_velocity(rest, v)
-    lin, ang = model.racket_velocity(rest, qd)
-    assert np.allclose(lin, v, atol=1e-3) and np.allclose(ang, 0.0, atol=1e-3)
+    for preferred in (np.zeros(7), np.linspace(-1.0, 1.0, 7)):
+        ik.preferred_velocity = preferred
+        qd = ik.joint_velocity(rest, v)
+        lin, ang = model.racket_velocity(rest, qd)
+        normal = model.racket_normal(rest)
+        assert np.allclose(lin, v, atol=1e-3)
+        # the face normal does not turn (n' = w x n = 0); spin about the normal is left free
+        assert np.allclose(np.cross(ang, normal), 0.0, atol=1e-3)
+    ik.preferred_velocity = np.zeros(7)
+
+
+def test_spare_joint_velocity_goes_to_the_preferred_one(setup):
+    model, ik, rest = setup
+    v = np.array([0.3, 2.0, 0.8])
+    base = ik.joint_velocity(rest, v)
+    ik.preferred_velocity = base + 0.5
+    moved = ik.joint_velocity(rest, v)
+    ik.preferred_velocity = np.zeros(7)
+    # closer to the preference than the minimum-norm answer, same racket motion
+    assert np.linalg.norm(moved - (base + 0.5)) < np.linalg.norm(base - (base + 0.5))
+    assert np.allclose(model.racket_velocity(rest, moved)[0], v, atol=1e-3)
 
 
 def test_unreachable_target_is_reported_not_faked(setup):

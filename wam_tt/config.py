@@ -105,9 +105,9 @@ class LauncherConfig:
 
     position_min: tuple[float, float, float] = _spec((-0.15, 1.57, 0.89), doc="[m]")
     position_max: tuple[float, float, float] = _spec((0.15, 1.62, 0.93), doc="[m]")
-    velocity_min: tuple[float, float, float] = _spec((-0.3, -5.5, 3.2), doc="[m/s]")
-    velocity_max: tuple[float, float, float] = _spec((0.3, -5.0, 3.6), doc="[m/s]")
-    spin_min: tuple[float, float, float] = _spec((0.0, -10.0, -10.0), doc="[rad/s]")
+    velocity_min: tuple[float, float, float] = _spec((-0.3, -5.4, 3.2), doc="[m/s]")
+    velocity_max: tuple[float, float, float] = _spec((0.3, -5.0, 3.5), doc="[m/s]")
+    spin_min: tuple[float, float, float] = _spec((10.0, -10.0, -10.0), doc="[rad/s]")
     spin_max: tuple[float, float, float] = _spec((40.0, 10.0, 10.0), doc="[rad/s]")
 
 
@@ -133,9 +133,15 @@ class StrategyConfig:
     max_racket_speed: float = _spec(6.0, lo=0.0, lo_open=True, doc="fastest racket the planner asks for [m/s]")
     max_joint_speed: float = _spec(10.0, lo=0.0, lo_open=True, doc="fastest joint hitting velocity [rad/s] (MPI)")
     min_time_to_hit: float = _spec(0.15, lo=0.0, doc="no new plan closer than this to the hit [s]")
-    strike_time: float = _spec(0.4, lo=0.05, hi=2.0, doc="duration of the hitting primitive [s]")
+    max_prediction_std: float = _spec(0.03, lo=0.0, lo_open=True,
+                                      doc="an existing plan is only replaced from predictions this certain [m]")
+    replan_period: float = _spec(0.02, lo=0.0, hi=1.0,
+                                 doc="re-plan from the filter at most this often [s] (0: every frame)")
+    strike_time: float = _spec(0.45, lo=0.05, hi=2.0, doc="duration of the hitting primitive [s]")
     swing_back_time: float = _spec(0.5, lo=0.05, hi=2.0, doc="duration of the swing back [s]")
     return_time: float = _spec(1.0, lo=0.05, hi=5.0, doc="return to the rest posture [s] (MPI: 1 s)")
+    goal_filter_time: float = _spec(0.04, lo=0.002, hi=1.0,
+                                    doc="time constant with which the strike's goal follows a new plan [s]")
     static_points: int = _spec(10, lo=1, hi=1000,
                                doc="hanging ball: triangulated points averaged before it is planned for")
     demonstration: str = _spec("models/demos/forehand.npz",

@@ -129,10 +129,10 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     frames_in_flight = DelayLine()
 
     h = world.timestep
-    substeps = int(round(1.0 / (cfg.robot.control_rate * h)))
+    substeps = round(1.0 / (cfg.robot.control_rate * h))
     camera_every = 1.0 / cfg.perception.rate
     next_capture = 0.0
-    n_ticks = int(round(cfg.trial.duration * cfg.robot.control_rate))
+    n_ticks = round(cfg.trial.duration * cfg.robot.control_rate)
     truth_t, truth_pos = [], []
     metrics = _HitMetrics()
     log_q, log_qd = [], []
@@ -160,6 +160,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
                     mujoco.mj_kinematics(world.model, world.data)
                     frames_in_flight.push(rig.capture(truth_pos[-1], now, occluders))
                     next_capture += camera_every
+            world.check_stable()
             if judge.decided:
                 break
     except SimulationError:

@@ -32,7 +32,8 @@ class IKResult:
 
 
 class RacketIK:
-    def __init__(self, model: RobotModel, preferred: np.ndarray | None = None, *, damping: float = 1e-3,
+    def __init__(self, model: RobotModel, preferred: np.ndarray | None = None,
+                 preferred_velocity: np.ndarray | None = None, *, damping: float = 1e-3,
                  nullspace_gain: float = 0.5, limit_margin: float = 0.02, tol_position: float = 1e-4,
                  tol_normal: float = 1e-3, tol_null: float = 2e-3, max_iterations: int = 40):
         self.model = model
@@ -40,6 +41,10 @@ class RacketIK:
         self.preferred = np.zeros(n) if preferred is None else np.asarray(preferred, dtype=float)
         if self.preferred.shape != (n,):
             raise ValueError(f"preferred posture needs {n} joint angles, got shape {self.preferred.shape}")
+        self.preferred_velocity = (np.zeros(n) if preferred_velocity is None
+                                   else np.asarray(preferred_velocity, dtype=float))
+        if self.preferred_velocity.shape != (n,):
+            raise ValueError(f"preferred velocity needs {n} joint velocities, got {self.preferred_velocity.shape}")
         self.lo = model.q_min + limit_margin
         self.hi = model.q_max - limit_margin
         self.damping = damping
@@ -95,10 +100,23 @@ class RacketIK:
 
     def joint_velocity(self, q: np.ndarray, racket_velocity: np.ndarray,
                        racket_angular_velocity: np.ndarray | None = None) -> np.ndarray:
-        """q̇ = J⁺ (v, ω) with a damped pseudo-inverse; ω = 0 unless given (MPI: the racket does not turn)."""
-        jac = self.model.racket_jacobian(q)
-        twist = np.concatenate([racket_velocity, np.zeros(3) if racket_angular_velocity is None
-                                else racket_angular_velocity])
-        jjt = jac @ jac.T
+        """Joint velocity giving the racket centre `racket_velocity` while its face does not turn.
+
+        The racket's spin about its own normal is free (a round blade), so the task has 5 rows; the 2 spare
+        DoFs are spent staying close to `preferred_velocity` (the demonstration's joint hitting velocity):
+        the hitting primitive's moving target then changes little from ball to ball, and with it the
+        acceleration the re-targeted primitive asks for. Damped pseudo-inverse.
+        """
+        _, rot, jac = self.model.racket_pose_and_jacobian(q)
+        n = rot[:, 2]
+        task = jac.copy()
+        task[3:] -= np.outer(n, n @ jac[3:])
+        twist = np.zeros(6)
+        twist[:3] = racket_velocity
+        if racket_angular_velocity is not None:
+            w = np.asarray(racket_angular_velocity, dtype=float)
+            twist[3:] = w - n * (n @ w)
+        z = self.preferred_velocity
+        jjt = task @ task.T
         jjt.flat[::7] += self.damping**2
-        return jac.T @ np.linalg.solve(jjt, twist)
+        return task.T @ np.linalg.solve(jjt, twist - task @ z) + z

@@ -49,17 +49,19 @@ class Brain:
         self.hitting = HittingParams(plane_y=s.plane_y, target=tuple(s.target), landing_time=s.landing_time,
                                      net_clearance=s.net_clearance, max_racket_speed=s.max_racket_speed,
                                      max_joint_speed=s.max_joint_speed, min_time_to_hit=s.min_time_to_hit)
-        ik = RacketIK(self.robot, preferred=demo.q[demo.hit_index])
+        ik = RacketIK(self.robot, preferred=demo.q[demo.hit_index], preferred_velocity=demo.qd[demo.hit_index])
         self.planner = HittingPlanner(self.hitting, self.ball_model, ik, cfg.table.net_height)
         dt = 1.0 / cfg.robot.control_rate
         self.supervisor = Supervisor(demo, self.planner, self.rest, dt,
                                      SupervisorParams(strike_time=s.strike_time, swing_back_time=s.swing_back_time,
-                                                      return_time=s.return_time))
+                                                      return_time=s.return_time,
+                                                      goal_filter_time=s.goal_filter_time))
         self.controller = InverseDynamicsController(self.robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd))
         self.plan: HittingPlan | None = None
         self.log = BrainLog()
         self._static_points: list[np.ndarray] = []
         self.peak_qdd_des = 0.0
+        self._last_plan_time = -np.inf
         self._lead = s.strike_time + s.swing_back_time + 0.1
 
     # ---------------------------------------------------------------------------------------------- one tick
@@ -68,14 +70,21 @@ class Brain:
         updated = False
         for frame in frames:
             updated |= self.tracker.process(frame)
-        centre, rot = self.robot.racket_pose(q)
-        v_racket, _ = self.robot.racket_velocity(q, qd)
-        self.tracker.racket_contact(t, centre, rot[:, 2], v_racket, self.cfg.racket.radius)
-        if self.supervisor.stage in ("await", "swing_back", "strike"):
-            new_plan = self._plan_static(t, q) if self.task == "hanging" else (
-                self._plan_rally(t, q) if updated else None)
+        stage = self.supervisor.stage
+        if stage in ("strike", "follow_through"):
+            # the filter must know when the robot's own racket sends the ball back (from its kinematics)
+            centre, rot = self.robot.racket_pose(q)
+            v_racket, _ = self.robot.racket_velocity(q, qd)
+            self.tracker.racket_contact(t, centre, rot[:, 2], v_racket, self.cfg.racket.radius)
+        if stage in ("await", "swing_back", "strike"):
+            if self.task == "hanging":
+                new_plan = self._plan_static(t, q)
+            else:
+                due = updated and t - self._last_plan_time >= self.cfg.strategy.replan_period - 1e-9
+                new_plan = self._plan_rally(t, q) if due else None
             if new_plan is not None:
                 self.plan = new_plan
+                self._last_plan_time = t
         elif self.supervisor.stage == "return":
             self.plan = None
         q_des, qd_des, qdd_des = self.supervisor.desired(t, q, qd, self.plan)
@@ -95,6 +104,11 @@ class Brain:
         """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane."""
         pred = self.tracker.predict_crossing(self.hitting.plane_y)
         if pred is None or pred.velocity[1] >= 0 or pred.n_bounces > 1 or pred.time - t > self._lead:
+            return None
+        # right after the bounce the filter is unsure for a few frames: once there is a plan, keep it until
+        # the prediction is trustworthy again, rather than swinging the arm after every noisy estimate
+        spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
+        if self.plan is not None and spread > self.cfg.strategy.max_prediction_std:
             return None
         return self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
 

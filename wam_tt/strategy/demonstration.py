@@ -64,22 +64,32 @@ def load(path: str | Path) -> Demonstration:
                          hit_racket_vel=data["hit_racket_vel"])
 
 
-def quintic(t: np.ndarray, duration: float, start, end) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Quintic from (q, q̇, q̈) `start` to `end` over `duration`, sampled at `t` in [0, duration]; (T, n) each."""
+def quintic_coefficients(duration: float, start, end) -> np.ndarray:
+    """(6, n) coefficients c_k of p(t) = sum c_k t^k from (q, q̇, q̈) `start` to `end` over `duration`."""
     (p0, v0, a0), (p1, v1, a1) = (np.asarray(x, float) for x in start), (np.asarray(x, float) for x in end)
     T = duration
-    # coefficients of p(t) = sum c_k t^k with the six boundary conditions
     c0, c1, c2 = p0, v0, a0 / 2
     d = p1 - (c0 + c1 * T + c2 * T**2)
     e = v1 - (c1 + 2 * c2 * T)
     f = a1 - 2 * c2
     lhs = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
     c3, c4, c5 = np.linalg.solve(lhs, np.stack([d, e, f]))
-    s = np.asarray(t, float)[:, None]
-    pos = c0 + c1 * s + c2 * s**2 + c3 * s**3 + c4 * s**4 + c5 * s**5
-    vel = c1 + 2 * c2 * s + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4
-    acc = 2 * c2 + 6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3
+    return np.stack([c0, c1, c2, c3, c4, c5])
+
+
+def eval_quintic(coef: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity, acceleration of `quintic_coefficients` at times t: (T, n) each (or (n,) for scalar t)."""
+    s = np.asarray(t, float)[..., None]
+    c0, c1, c2, c3, c4, c5 = coef
+    pos = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
+    vel = c1 + s * (2 * c2 + s * (3 * c3 + s * (4 * c4 + s * 5 * c5)))
+    acc = 2 * c2 + s * (6 * c3 + s * (12 * c4 + s * 20 * c5))
     return pos, vel, acc
+
+
+def quintic(t: np.ndarray, duration: float, start, end) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Quintic from (q, q̇, q̈) `start` to `end` over `duration`, sampled at `t` in [0, duration]; (T, n) each."""
+    return eval_quintic(quintic_coefficients(duration, start, end), t)
 
 
 def scripted_forehand(rest: np.ndarray, q_back: np.ndarray, q_hit: np.ndarray, qd_hit: np.ndarray,
@@ -92,7 +102,7 @@ def scripted_forehand(rest: np.ndarray, q_back: np.ndarray, q_hit: np.ndarray, q
     t0 = 0.0
     bounds = [0.0]
     for (pa, va), (pb, vb), dur in zip(keys[:-1], keys[1:], durations):
-        n = int(round(dur * rate))
+        n = round(dur * rate)
         local = np.arange(n) / rate
         p, v, a = quintic(local, dur, (pa, va, zero), (pb, vb, zero))
         ts.append(t0 + local)

@@ -6,7 +6,10 @@ await ──ball coming──▶ swing back ──strike start──▶ strike �
 - swing back: a quintic to the demonstration's swing-back posture, timed to end when the strike must begin.
 - strike: the acceleration-safe hitting primitive of Kober et al. 2010, learned from the demonstration's strike
   segment; its goal (joint hitting posture), goal velocity (joint hitting velocity) and duration (time left to
-  the hit) are re-targeted at every new plan, without a jump in position or velocity (DMP.configure).
+  the hit) are re-targeted at every new plan, without a jump in position or velocity (DMP.configure). The goal
+  and goal velocity reach a new plan through a first-order filter (as the goal filter of Schaal's SL DMPs):
+  the correction after the table bounce, often a few tenths of a radian, would otherwise ask for several
+  hundred rad/s² in one step.
 - follow through: from the state at the hit, a quintic that brings the arm to rest (the demonstration's
   follow-through time), instead of Kober's moving target running on: it cannot carry a joint into its stop.
 - return: a quintic back to the rest posture over `return_time` (MPI: 1 s).
@@ -22,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wam_tt.primitives.dmp import DMP
-from wam_tt.strategy.demonstration import Demonstration, quintic
+from wam_tt.strategy.demonstration import Demonstration, eval_quintic, quintic_coefficients
 from wam_tt.strategy.hitting import HittingPlan, HittingPlanner
 
 STAGES = ("await", "swing_back", "strike", "follow_through", "return")
@@ -30,12 +33,13 @@ STAGES = ("await", "swing_back", "strike", "follow_through", "return")
 
 @dataclass
 class SupervisorParams:
-    strike_time: float = 0.4           # nominal strike duration [s]; from the demonstration
+    strike_time: float = 0.45          # nominal strike duration [s]; from the demonstration
     min_strike_time: float = 0.25      # a later start than this before the hit is not attempted [s]
     swing_back_time: float = 0.5       # [s]
     follow_through_time: float = 0.25  # [s]
     return_time: float = 1.0           # [s] (MPI time2return)
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
+    goal_filter_time: float = 0.04     # time constant of the goal filter on re-targeting [s]
     n_weights: int = 30
 
 
@@ -49,12 +53,11 @@ class _Spline:
     """A quintic between two joint states, evaluated at absolute time."""
 
     def __init__(self, t0: float, duration: float, start, end):
-        self.t0, self.duration, self.start, self.end = t0, max(duration, 1e-3), start, end
+        self.t0, self.duration = t0, max(duration, 1e-3)
+        self._coef = quintic_coefficients(self.duration, start, end)
 
     def __call__(self, t: float):
-        s = np.array([min(max(t - self.t0, 0.0), self.duration)])
-        p, v, a = quintic(s, self.duration, self.start, self.end)
-        return p[0], v[0], a[0]
+        return eval_quintic(self._coef, min(max(t - self.t0, 0.0), self.duration))
 
     def done(self, t: float) -> bool:
         return t >= self.t0 + self.duration
@@ -143,6 +146,7 @@ class Supervisor:
     def _start_strike(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
         plan = self.plan
         self._strike_start = t
+        self._goal, self._goal_velocity = plan.q.copy(), plan.qd.copy()
         self.primitive.configure(start=q, start_velocity=qd, goal=plan.q, goal_velocity=plan.qd,
                                  duration=max(plan.time - t, self.params.min_strike_time * 0.5))
         self.primitive.reset()
@@ -153,7 +157,12 @@ class Supervisor:
         if (plan is not None and plan is not self.plan and self.plan.time - t > p.freeze_before_hit
                 and plan.time - t > p.freeze_before_hit):
             self._adopt(plan, t)
-            self.primitive.configure(goal=plan.q, goal_velocity=plan.qd, duration=plan.time - self._strike_start)
+            self.primitive.configure(duration=self.plan.time - self._strike_start)
+        if self.plan.time - t > p.freeze_before_hit:
+            k = min(self.dt / p.goal_filter_time, 1.0)
+            self._goal += k * (self.plan.q - self._goal)
+            self._goal_velocity += k * (self.plan.qd - self._goal_velocity)
+            self.primitive.configure(goal=self._goal, goal_velocity=self._goal_velocity)
         y, yd, ydd = self.primitive.step(self.dt)
         if t + self.dt >= self.plan.time - 1e-9:
             # come to rest half the distance the hitting velocity would cover, short of the joint stops

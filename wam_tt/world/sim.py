@@ -64,6 +64,10 @@ class World:
         d.ctrl[self.scene.arm_actuators] = torque
         for _ in range(n):
             mujoco.mj_step(self.model, d)
+
+    def check_stable(self) -> None:
+        """Raise SimulationError if MuJoCo warned of bad accelerations or states (call once in a while)."""
+        d = self.data
         if any(d.warning[w].number for w in _UNSTABLE) or not np.isfinite(d.qacc).all():
             raise SimulationError(f"simulation unstable at t = {d.time:.4f} s")
 

@@ -1,0 +1,682 @@
+"""Batch success-rate evaluation: `wam-tt eval` (DESIGN.md, "Command line"; docs/evaluation.md).
+
+A run is N trials of one (resolved config, scenario, seed S). Trial i runs with `trial_seed(S, i)`, a seed drawn
+from `numpy.random.SeedSequence(S)` for index i alone, so every trial is a pure function of (config, S, i): the
+results do not depend on the number of workers, on the backend (process pool or Ray) or on interruptions.
+
+The parent process is the only writer. It appends one JSON line per finished trial to `trials.jsonl` in trial
+index order (results that arrive early wait in a reorder buffer), each line with a single `write` followed by
+`fsync`, so a killed run leaves whole lines only and a resumed run produces the same file as an uninterrupted one.
+`summary.json`, `config.toml` and the figures are replaced atomically (temporary file, then rename).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+import signal
+import socket
+import time
+import tomllib
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from wam_tt import config as config_mod
+from wam_tt import episode
+from wam_tt.config import Config, ConfigError
+from wam_tt.world.launcher import BallState, BallStateError, load_ball_states
+
+OUTCOMES = ("returned", "hit", "missed", "net", "out", "sim_error")
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile
+TRIALS_FILE, SUMMARY_FILE, CONFIG_FILE = "trials.jsonl", "summary.json", "config.toml"
+LANDING_FILE, OUTCOMES_FILE = "landing.png", "outcomes.png"
+_HEADER_PREFIX = "#@ "  # run header lines in config.toml: TOML comments, so the file still loads as --config
+
+
+class EvalError(Exception):
+    """Bad input or an unusable output directory, in one line; the command line exits with status 2."""
+
+
+# ----------------------------------------------------------------------------------------------- seeds, stats
+
+def trial_seed(seed: int, index: int) -> int:
+    """The seed of trial `index` of a run with seed `seed`.
+
+    `SeedSequence(seed, spawn_key=(index,))` is the index-th child of `SeedSequence(seed).spawn(...)`, computed
+    without spawning the ones before it. 63 bits keep the seed a non-negative int64 for any JSON reader.
+    """
+    state = np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1, np.uint64)[0]
+    return int(state >> np.uint64(1))
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (stays inside [0, 1], sane at k = 0 and k = n)."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n))
+    # at k = 0 (k = n) the bound is exactly 0 (1); say so rather than leave a rounding residue like 3e-17
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return (lo, hi)
+
+
+def _rate(k: int, n: int) -> dict:
+    lo, hi = wilson_interval(k, n)
+    return {"count": k, "value": k / n if n else None, "ci95": [lo, hi]}
+
+
+def summarize(records: list[dict], planned: int | None = None) -> dict:
+    """The summary of trial records: rates with 95 % Wilson intervals, outcome counts, landing errors, times."""
+    n = len(records)
+    counts = dict.fromkeys(OUTCOMES, 0)
+    for r in records:
+        counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
+    errors = [math.dist(r["landing_xy"], r["target_xy"]) for r in records if r.get("landing_xy") is not None]
+    landing = None
+    if errors:
+        e = np.array(errors)
+        landing = {"count": len(errors), "error_median_m": float(np.median(e)),
+                   "error_p95_m": float(np.percentile(e, 95)), "error_mean_m": float(e.mean()),
+                   "error_max_m": float(e.max())}
+    return {
+        "trials": n,
+        "planned": n if planned is None else planned,
+        "complete": planned is None or n >= planned,
+        "hit_rate": _rate(sum(bool(r["hit"]) for r in records), n),
+        "return_rate": _rate(sum(bool(r["returned"]) for r in records), n),
+        "outcomes": counts,
+        "landing": landing,
+        "sim_s": float(sum(r["sim_s"] for r in records)),
+        "wall_s": float(sum(r["wall_s"] for r in records)),
+    }
+
+
+# ----------------------------------------------------------------------------------------------- the run
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is: its trials are determined by these fields alone (trials only says how many)."""
+
+    cfg: Config  # resolved for the scenario (episode.scenario_config)
+    scenario: str
+    seed: int
+    trials: int
+    ball_states: tuple[BallState, ...] | None = None
+    ball_states_source: str | None = None
+
+    @property
+    def ball_states_sha256(self) -> str | None:
+        """A digest of the replayed states' values, so that resume notices a changed file's content."""
+        if self.ball_states is None:
+            return None
+        text = json.dumps([s.as_dict() for s in self.ball_states])
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def header(self) -> dict:
+        head = {"scenario": self.scenario, "seed": self.seed, "trials": self.trials}
+        if self.ball_states is not None:
+            head["ball_states"] = self.ball_states_source or ""
+            head["ball_states_sha256"] = self.ball_states_sha256
+        return head
+
+    def items(self, indices: Iterable[int]) -> list[tuple[int, int]]:
+        return [(i, trial_seed(self.seed, i)) for i in indices]
+
+
+def make_spec(scenario: str, trials: int, seed: int, config_file: Path | None = None,
+              overrides: list[str] | None = None, ball_states_file: Path | None = None) -> RunSpec:
+    """Validate the inputs of a run (raising EvalError in one line) and resolve its configuration."""
+    if trials < 1:
+        raise EvalError(f"--trials must be at least 1, got {trials}")
+    if seed < 0:
+        raise EvalError(f"--seed must be non-negative, got {seed}")
+    try:
+        cfg = episode.scenario_config(config_mod.load(config_file, overrides or []), scenario)
+        states, source = None, None
+        if ball_states_file is not None and scenario != "replay":
+            raise ConfigError("--ball-states is only used with --scenario replay")
+        if scenario == "replay":
+            # loaded here once, not in every worker, and hashed into the run header
+            path = ball_states_file or episode.DEFAULT_BALL_STATES
+            states, source = tuple(load_ball_states(path, cfg.table.height)), str(path)
+    except (ConfigError, BallStateError) as exc:
+        raise EvalError(str(exc)) from None
+    return RunSpec(cfg=cfg, scenario=scenario, seed=seed, trials=trials, ball_states=states,
+                   ball_states_source=source)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, index: int, seed: int) -> dict:
+    """One trial as its trials.jsonl record. A crash inside a trial is recorded as `sim_error`, not fatal."""
+    try:
+        result, _ = episode.run_trial(cfg, scenario, seed, list(states) if states else None)
+        record = {"index": index, **result.to_json()}
+    except (ConfigError, BallStateError):
+        raise  # bad input, the same for every trial: stop the run
+    except Exception as exc:  # noqa: BLE001 - DESIGN.md: an unstable trial is a sim_error and the batch goes on
+        record = {"index": index, "seed": seed, "scenario": scenario, "outcome": "sim_error", "hit": False,
+                  "returned": False, "landing_xy": None, "target_xy": episode.default_target(cfg),
+                  "hit_time_s": None, "racket_velocity_error": None, "prediction_error_m": None, "sim_s": 0.0,
+                  "wall_s": 0.0, "torque_saturation": 0.0, "error": f"{type(exc).__name__}: {exc}"[:500]}
+    # a JSON round trip turns numpy scalars into plain numbers, so every backend returns identical records
+    return json.loads(json.dumps(record, default=_json_default))
+
+
+def run_chunk(cfg: Config, scenario: str, states: tuple[BallState, ...] | None,
+              items: list[tuple[int, int]]) -> list[dict]:
+    return [run_one(cfg, scenario, states, i, s) for i, s in items]
+
+
+def _chunks(items: list[tuple[int, int]], size: int) -> list[list[tuple[int, int]]]:
+    return [items[k:k + size] for k in range(0, len(items), size)]
+
+
+def chunk_size(n_items: int, workers: int, per_worker: int = 8, cap: int = 16) -> int:
+    """Trials per task: about `per_worker` tasks per worker so that the last ones finish together (load
+    balance), yet several trials per task when trials are many so the per-task overhead stays negligible."""
+    return max(1, min(cap, n_items // max(1, workers * per_worker)))
+
+
+# ----------------------------------------------------------------------------------------------- backends
+
+_WORKER: tuple | None = None  # (cfg, scenario, states) of this pool worker, set once by the initializer
+
+
+def _pool_init(cfg: Config, scenario: str, states: tuple[BallState, ...] | None) -> None:
+    # the parent handles Ctrl-C (terminates the pool, writes the summary); workers just stop when told
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    global _WORKER  # per-process state of a pool worker, set once
+    _WORKER = (cfg, scenario, states)
+
+
+def _pool_chunk(items: list[tuple[int, int]]) -> list[dict]:
+    assert _WORKER is not None
+    return run_chunk(*_WORKER, items)
+
+
+def _mp_context() -> multiprocessing.context.BaseContext:
+    """forkserver where available: the server imports wam_tt (MuJoCo, Pinocchio) once and every worker is a
+    fork of it, so workers start in milliseconds and never inherit the parent's threads (rich's refresh
+    thread, Ray's). spawn elsewhere."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["wam_tt.episode", "wam_tt.evaluation"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+class LocalBackend:
+    """A process pool on this machine; with one worker (and `inline`) the trials run in this process."""
+
+    name = "local"
+
+    def __init__(self, workers: int, inline: bool = True):
+        self.workers = max(1, workers)
+        self.inline = inline and self.workers == 1
+
+    def start(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def run(self, spec: RunSpec, items: list[tuple[int, int]]) -> Iterator[list[dict]]:
+        if self.inline:
+            for i, s in items:
+                yield [run_one(spec.cfg, spec.scenario, spec.ball_states, i, s)]
+            return
+        size = chunk_size(len(items), self.workers)
+        pool = _mp_context().Pool(self.workers, initializer=_pool_init,
+                                  initargs=(spec.cfg, spec.scenario, spec.ball_states))
+        try:
+            yield from pool.imap_unordered(_pool_chunk, _chunks(items, size))
+            pool.close()
+        finally:
+            # reached on success, error, Ctrl-C and when the consumer stops early: never leave workers behind
+            pool.terminate()
+            pool.join()
+
+
+def _ray_chunk(context: tuple, items: list[tuple[int, int]]) -> list[dict]:
+    return run_chunk(*context, items)
+
+
+def _probe_address(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on an unreachable Ray address: ray.init itself retries a dead GCS address for minutes."""
+    if address in ("auto", "local"):
+        return
+    client = address.startswith("ray://")
+    hostport = address.removeprefix("ray://").split("/", 1)[0]
+    host, sep, port_text = hostport.rpartition(":")
+    if not sep:
+        host, port_text = hostport, "10001" if client else "6379"
+    host = host.strip("[]")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise EvalError(f"--address '{address}': expected host:port or ray://host:port") from None
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise EvalError(f"cannot reach the Ray cluster at '{address}': {reason}") from None
+
+
+class RayBackend:
+    """The same trials as Ray tasks, on a cluster (`address`) or on a local Ray instance of `workers` CPUs."""
+
+    name = "ray"
+
+    def __init__(self, workers: int, address: str | None = None):
+        self.workers = max(1, workers)
+        self.address = address
+        self._ray: Any = None
+
+    def start(self) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise EvalError("--backend ray needs Ray: pip install 'wam-tt[ray]'") from None
+        import logging
+
+        if self.address:
+            _probe_address(self.address)
+        kwargs: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
+        if self.address:
+            kwargs["address"] = self.address
+        else:
+            # address=None with num_cpus starts a fresh local instance instead of joining one found by RAY_ADDRESS
+            kwargs.update(address="local", num_cpus=self.workers, include_dashboard=False)
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise EvalError(f"cannot start or join Ray at '{self.address or 'local'}': {first}") from None
+        self._ray = ray
+        if self.address:
+            self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+    def close(self) -> None:
+        if self._ray is not None and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._ray = None
+
+    def run(self, spec: RunSpec, items: list[tuple[int, int]]) -> Iterator[list[dict]]:
+        ray = self._ray
+        task = ray.remote(num_cpus=1)(_ray_chunk)
+        # the config and ball states go to the object store once; each task only carries its (index, seed)s
+        context = ray.put((spec.cfg, spec.scenario, spec.ball_states))
+        pending = [task.remote(context, chunk) for chunk in _chunks(items, chunk_size(len(items), self.workers))]
+        try:
+            while pending:
+                # a timeout keeps the driver responsive to Ctrl-C between results
+                ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+                for ref in ready:
+                    yield ray.get(ref)
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+
+
+def make_backend(name: str, workers: int | None, address: str | None) -> LocalBackend | RayBackend:
+    workers = workers or os.cpu_count() or 1
+    if workers < 1:
+        raise EvalError(f"--workers must be at least 1, got {workers}")
+    if name == "local":
+        if address:
+            raise EvalError("--address is only used with --backend ray")
+        return LocalBackend(workers)
+    if name == "ray":
+        return RayBackend(workers, address)
+    raise EvalError(f"--backend '{name}' is not one of local, ray")
+
+
+# ----------------------------------------------------------------------------------------------- output files
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def config_text(spec: RunSpec) -> str:
+    head = "".join(f"{_HEADER_PREFIX}{key} = {json.dumps(value)}\n" for key, value in spec.header().items())
+    return ("# wam-tt eval: the resolved configuration of this run; usable as --config.\n"
+            "# The '#@' lines identify the run; --resume compares them and the configuration below.\n"
+            + head + "\n" + config_mod.to_toml(spec.cfg))
+
+
+def read_config_file(path: Path) -> tuple[dict, Config]:
+    """(header, config) of a saved config.toml."""
+    try:
+        text = path.read_text()
+        header = tomllib.loads("\n".join(line[len(_HEADER_PREFIX):] for line in text.splitlines()
+                                         if line.startswith(_HEADER_PREFIX)))
+        cfg = config_mod.from_dict(tomllib.loads(text))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ConfigError) as exc:
+        raise EvalError(f"'{path}' is not a readable wam-tt eval config: {exc}") from None
+    return header, cfg
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in d.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def run_differences(spec: RunSpec, header: dict, cfg: Config) -> list[str]:
+    """The keys in which a saved run differs from `spec` (trials aside: a run may be extended)."""
+    mine = spec.header()
+    diffs = [k for k in ("scenario", "seed", "ball_states_sha256") if header.get(k) != mine.get(k)]
+    a, b = _flat(config_mod.to_dict(spec.cfg)), _flat(config_mod.to_dict(cfg))
+    diffs += [k for k in a if a[k] != b.get(k)]
+    return diffs
+
+
+def read_trials(path: Path, spec: RunSpec) -> tuple[list[dict], int]:
+    """The whole-line records of trials.jsonl and the byte length they take (a torn last line is not counted)."""
+    if not path.exists():
+        return [], 0
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise EvalError(f"cannot read '{path}': {exc.strerror}") from None
+    good = data.rfind(b"\n") + 1  # a line without its newline was cut by a kill: it is not a result
+    records, seen = [], set()
+    for number, line in enumerate(data[:good].splitlines(), start=1):
+        try:
+            rec = json.loads(line)
+            index = rec["index"]
+            ok = isinstance(index, int) and rec["seed"] == trial_seed(spec.seed, index)
+        except (ValueError, KeyError, TypeError):
+            ok = False
+        if not ok:
+            raise EvalError(f"'{path}' line {number} is not a trial of this run; move the file away")
+        if index in seen:
+            raise EvalError(f"'{path}' holds trial {index} twice (line {number})")
+        if index >= spec.trials:
+            raise EvalError(f"'{path}' holds trial {index}, beyond --trials {spec.trials}")
+        seen.add(index)
+        records.append(rec)
+    return records, good
+
+
+def _encode(record: dict) -> bytes:
+    return (json.dumps(record, default=_json_default) + "\n").encode()
+
+
+class TrialLog:
+    """Appends records to trials.jsonl: one write of a whole line, then fsync, so a kill leaves whole lines."""
+
+    def __init__(self, path: Path, valid_bytes: int):
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        os.ftruncate(self.fd, valid_bytes)  # drop a torn last line left by a killed run
+
+    def append(self, record: dict) -> None:
+        os.write(self.fd, _encode(record))
+        os.fsync(self.fd)
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+def write_figures(out: Path, records: list[dict], cfg: Config) -> None:
+    """landing.png (landing points and targets on the table, seen from above) and outcomes.png (bar chart)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    t = cfg.table
+    fig = Figure(figsize=(5.0, 8.0))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.add_patch(Rectangle((-t.width / 2, -t.length / 2), t.width, t.length, facecolor="#1f5f8b",
+                           edgecolor="white", linewidth=2, zorder=0))
+    ax.plot([0, 0], [-t.length / 2, t.length / 2], color="white", linewidth=0.8, zorder=1)
+    half_net = t.width / 2 + t.net_overhang
+    ax.plot([-half_net, half_net], [0, 0], color="black", linewidth=3, zorder=1, label="net")
+    landed = [r for r in records if r.get("landing_xy") is not None]
+    for returned, colour, label in ((True, "#2ca02c", "landing (returned)"), (False, "#d62728", "landing (other)")):
+        pts = np.array([r["landing_xy"] for r in landed if bool(r["returned"]) == returned]).reshape(-1, 2)
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], s=14, color=colour, alpha=0.7, zorder=3, label=label)
+    targets = np.unique(np.array([r["target_xy"] for r in records]).reshape(-1, 2), axis=0)
+    if len(targets):
+        ax.scatter(targets[:, 0], targets[:, 1], marker="x", s=80, color="orange", zorder=4, label="target")
+    ax.set_aspect("equal")
+    # the table with a margin, widened to show every landing point (balls that land off the table too)
+    xs = [r["landing_xy"][0] for r in landed]
+    ys = [r["landing_xy"][1] for r in landed]
+    ax.set_xlim(min([-t.width / 2 - 0.3, *(x - 0.1 for x in xs)]), max([t.width / 2 + 0.3, *(x + 0.1 for x in xs)]))
+    ax.set_ylim(min([-t.length / 2 - 0.3, *(y - 0.1 for y in ys)]), max([t.length / 2 + 0.3, *(y + 0.1 for y in ys)]))
+    ax.set_xlabel("x [m] (across the table)")
+    ax.set_ylabel("y [m] (robot at -y, opponent at +y)")
+    ax.set_title(f"{len(landed)} landings in {len(records)} trials")
+    ax.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    _save_figure(fig, out / LANDING_FILE)
+
+    counts = summarize(records)["outcomes"]
+    fig = Figure(figsize=(6.0, 3.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    bars = ax.bar(list(counts), list(counts.values()), color="#4c72b0")
+    ax.bar_label(bars)
+    ax.set_ylabel("trials")
+    ax.set_title(f"outcomes of {len(records)} trials")
+    fig.tight_layout()
+    _save_figure(fig, out / OUTCOMES_FILE)
+
+
+def _save_figure(fig: Any, path: Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    _atomic_write(path, buf.getvalue())
+
+
+# ----------------------------------------------------------------------------------------------- evaluate
+
+@dataclass
+class Outcome:
+    """What `evaluate` did: the summary it wrote and whether it was interrupted."""
+
+    summary: dict
+    interrupted: bool = False
+    resumed_from: int = 0
+    ran: int = 0
+    elapsed_s: float = 0.0
+    records: list[dict] = dataclasses.field(default_factory=list)
+
+
+def prepare_output(out: Path, spec: RunSpec, resume: bool) -> tuple[list[dict], int]:
+    """Check the output directory against the run before anything is written (bad input leaves it as it is).
+
+    Returns the records already there (on resume) and the valid byte length of trials.jsonl.
+    """
+    if out.exists() and not out.is_dir():
+        raise EvalError(f"--out '{out}' exists and is not a directory")
+    cfg_path, trials_path = out / CONFIG_FILE, out / TRIALS_FILE
+    if cfg_path.exists():
+        header, cfg = read_config_file(cfg_path)
+        diffs = run_differences(spec, header, cfg)
+        if diffs:
+            shown = ", ".join(diffs[:4]) + (", ..." if len(diffs) > 4 else "")
+            raise EvalError(f"'{out}' holds results of another run (differs in {shown}); choose another --out")
+    elif trials_path.exists() and trials_path.stat().st_size > 0:
+        raise EvalError(f"'{out}' holds {TRIALS_FILE} without {CONFIG_FILE}: cannot tell which run it is")
+    records, valid = read_trials(trials_path, spec)
+    if records and not resume:
+        raise EvalError(f"'{out}' already holds {len(records)} trials of this run; pass --resume to continue it")
+    return records, valid
+
+
+def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resume: bool = False,
+             on_result: Callable[[int, list[dict]], None] | None = None) -> Outcome:
+    """Run the trials of `spec` not yet in `out` and write the run's files; KeyboardInterrupt stops it cleanly.
+
+    `on_result(done, records)` is called after every batch of results (the progress bar).
+    """
+    t0 = time.perf_counter()
+    records, valid = prepare_output(out, spec, resume)
+    backend.start()  # an unreachable Ray address fails here, before any file is written
+    try:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            _atomic_write(out / CONFIG_FILE, config_text(spec).encode())
+            log = TrialLog(out / TRIALS_FILE, valid)
+        except OSError as exc:
+            raise EvalError(f"cannot write to '{out}': {exc.strerror}") from None
+        done = {r["index"] for r in records}
+        todo = spec.items(i for i in range(spec.trials) if i not in done)
+        resumed_from, interrupted, ran = len(records), False, 0
+        finished = list(records)  # every record so far, written or waiting, for the running rates
+        waiting: dict[int, dict] = {}
+        pos = 0
+        if on_result:
+            on_result(len(finished), finished)
+        batches = backend.run(spec, todo)
+        try:
+            for batch in batches:
+                for rec in batch:
+                    waiting[rec["index"]] = rec
+                finished.extend(batch)
+                # write in trial order: the file is then the same whatever the workers' timing
+                while pos < len(todo) and todo[pos][0] in waiting:
+                    rec = waiting.pop(todo[pos][0])
+                    log.append(rec)
+                    records.append(rec)
+                    pos += 1
+                    ran += 1
+                if on_result:
+                    on_result(len(finished), finished)
+        except KeyboardInterrupt:
+            interrupted = True  # results still waiting are dropped; resume runs them again (same seeds)
+        except (ConfigError, BallStateError) as exc:
+            raise EvalError(str(exc)) from None
+        finally:
+            batches.close()  # stops the pool or cancels Ray tasks now, not whenever the generator is collected
+            log.close()
+            records.sort(key=lambda r: r["index"])
+            summary = summarize(records, planned=spec.trials)
+            _atomic_write(out / SUMMARY_FILE, (json.dumps(summary, indent=2) + "\n").encode())
+            write_figures(out, records, spec.cfg)
+    finally:
+        backend.close()
+    return Outcome(summary=summary, interrupted=interrupted, resumed_from=resumed_from, ran=ran,
+                   elapsed_s=time.perf_counter() - t0, records=records)
+
+
+# ----------------------------------------------------------------------------------------------- command line
+
+def _fail(message: str) -> None:
+    # the same one-line form as wam_tt.cli._fail (evaluation sits below cli and cannot import it)
+    typer.echo(f"wam-tt: error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def _rates_text(records: list[dict]) -> str:
+    n = len(records)
+    if not n:
+        return "hit -  return -"
+    hits = sum(bool(r["hit"]) for r in records)
+    rets = sum(bool(r["returned"]) for r in records)
+    return f"hit {hits / n:6.1%}  return {rets / n:6.1%}"
+
+
+def _fmt_rate(rate: dict) -> str:
+    lo, hi = rate["ci95"]
+    return f"{rate['value']:.3f} (95 % CI {lo:.3f}-{hi:.3f}, {rate['count']})"
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `eval` command to the `wam-tt` app."""
+
+    @app.command("eval")
+    def eval_command(
+        trials: Annotated[int, typer.Option("--trials", help="Number of trials N (at least 1).")],
+        out: Annotated[Path, typer.Option("--out", help="Output directory of the run.")],
+        scenario: Annotated[str, typer.Option(help="launcher | hanging | replay")] = "launcher",
+        workers: Annotated[int | None, typer.Option(
+            "--workers", help="Worker processes (local) or CPUs of a local Ray instance; default: all cores.")] = None,
+        backend: Annotated[str, typer.Option("--backend", help="local (process pool) | ray")] = "local",
+        address: Annotated[str | None, typer.Option(
+            "--address", help="Ray cluster address (host:port or ray://host:port); default: a local instance.")
+        ] = None,
+        seed: Annotated[int, typer.Option("--seed", help="Run seed S; trial i gets a seed from (S, i).")] = 0,
+        resume: Annotated[bool, typer.Option("--resume", help="Continue an interrupted run in --out.")] = False,
+        config: Annotated[Path | None, typer.Option("--config", help="TOML configuration file.")] = None,
+        set_: Annotated[list[str] | None, typer.Option(
+            "--set", help="Override a config key: key=value (repeatable).")] = None,
+        ball_states: Annotated[Path | None, typer.Option(
+            "--ball-states", help="Real-ball states (JSON) for --scenario replay.")] = None,
+    ) -> None:
+        """Run N seeded trials (in parallel) and write trials.jsonl, summary.json, config.toml and figures."""
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        try:
+            spec = make_spec(scenario, trials, seed, config, set_, ball_states)
+            engine = make_backend(backend, workers, address)
+        except EvalError as exc:
+            _fail(str(exc))
+        progress = Progress(TextColumn("[bold]eval"), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("{task.fields[rates]}"), TimeRemainingColumn(),
+                            console=Console(stderr=True), transient=False)
+        task = progress.add_task("eval", total=spec.trials, rates=_rates_text([]))
+
+        def on_result(done: int, records: list[dict]) -> None:
+            progress.update(task, completed=done, rates=_rates_text(records))
+
+        previous = signal.getsignal(signal.SIGTERM)
+        # a polite kill (SIGTERM) stops like Ctrl-C: the files are finished, not just left whole
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+        try:
+            with progress:
+                result = evaluate(spec, out, engine, resume=resume, on_result=on_result)
+        except EvalError as exc:
+            _fail(str(exc))
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        s = result.summary
+        if result.interrupted:
+            typer.echo(f"interrupted: {s['trials']} of {spec.trials} trials in {out / TRIALS_FILE}; "
+                       "continue with --resume", err=True)
+            raise typer.Exit(130)
+        typer.echo(f"{s['trials']} trials ({result.ran} run now, {result.resumed_from} resumed) in "
+                   f"{result.elapsed_s:.1f} s on {engine.name} x{engine.workers}")
+        typer.echo(f"  hit rate    {_fmt_rate(s['hit_rate'])}")
+        typer.echo(f"  return rate {_fmt_rate(s['return_rate'])}")
+        typer.echo("  outcomes    " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v))
+        if s["landing"]:
+            lnd = s["landing"]
+            typer.echo(f"  landing error median {lnd['error_median_m']:.3f} m, p95 {lnd['error_p95_m']:.3f} m "
+                       f"({lnd['count']} landings)")
+        typer.echo(f"wrote {out}")
