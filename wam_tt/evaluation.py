@@ -653,17 +653,21 @@ def register(app: typer.Typer) -> None:
         task = progress.add_task("eval", total=spec.trials, rates=_rates_text([]))
 
         def on_result(done: int, records: list[dict]) -> None:
+            # the bar appears with the first call, after the output directory and the backend have been
+            # checked, so that bad input prints its one line and nothing else
+            progress.start()
             progress.update(task, completed=done, rates=_rates_text(records))
 
         previous = signal.getsignal(signal.SIGTERM)
         # a polite kill (SIGTERM) stops like Ctrl-C: the files are finished, not just left whole
         signal.signal(signal.SIGTERM, signal.default_int_handler)
         try:
-            with progress:
-                result = evaluate(spec, out, engine, resume=resume, on_result=on_result)
+            result = evaluate(spec, out, engine, resume=resume, on_result=on_result)
         except EvalError as exc:
+            progress.stop()
             _fail(str(exc))
         finally:
+            progress.stop()
             signal.signal(signal.SIGTERM, previous)
         s = result.summary
         if result.interrupted:

@@ -114,8 +114,8 @@ class Brain:
 
     def _plan_static(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """The hanging ball: once its position is known from the cameras, one plan at the desired velocity."""
-        if self.plan is not None:
-            return None
+        if self.plan is not None or len(self.supervisor.log.stages) > 1:
+            return None   # one stroke per trial: the ball swinging on its string afterwards is not a task
         point = self.tracker.last_point
         if point is not None:
             self._static_points.append(point.position)

@@ -3,7 +3,9 @@
 await ──ball coming──▶ swing back ──strike start──▶ strike ──T──▶ follow through ──▶ return ──▶ await
 
 - await: hold the rest posture until there is a plan (the brain plans once the filter sees a ball coming).
-- swing back: a quintic to the demonstration's swing-back posture, timed to end when the strike must begin.
+- swing back: a quintic to the swing-back posture, timed to end when the strike must begin. The posture is the
+  demonstration's, shifted in joint space by the plan's change of hitting posture, so that the strike covers
+  the demonstrated stroke wherever the ball is; it follows the plan while the arm swings back.
 - strike: the acceleration-safe hitting primitive of Kober et al. 2010, learned from the demonstration's strike
   segment; its goal (joint hitting posture), goal velocity (joint hitting velocity) and duration (time left to
   the hit) are re-targeted at every new plan, without a jump in position or velocity (DMP.configure). The goal
@@ -40,6 +42,7 @@ class SupervisorParams:
     return_time: float = 1.0           # [s] (MPI time2return)
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
     goal_filter_time: float = 0.04     # time constant of the goal filter on re-targeting [s]
+    min_reaim_time: float = 0.25       # the swing back is re-aimed at a new plan only this long before its end [s]
     n_weights: int = 30
 
 
@@ -80,6 +83,7 @@ class Supervisor:
         n = self.rest.size
         strike = demo.segment("strike")
         self.q_back = demo.q[strike.start]
+        self.q_hit_demo = demo.q[strike.stop - 1]
         self.primitive = DMP(n, formulation="kober2010_safe", n_weights=self.params.n_weights, amplitude="unit")
         self.primitive.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike],
                                demo.qdd[strike])
@@ -110,11 +114,15 @@ class Supervisor:
                 return self.rest, zero, zero
             self._adopt(plan, t)
             start_strike = plan.time - p.strike_time
-            self._to("swing_back", t, self.rest, zero, zero, (self.q_back, zero, zero),
+            self._to("swing_back", t, self.rest, zero, zero, (self._back_posture(plan), zero, zero),
                      min(p.swing_back_time, max(start_strike - t, 0.05)))
         if self.stage == "swing_back":
-            if plan is not None:
+            if plan is not None and plan is not self.plan:
                 self._adopt(plan, t)
+                remaining = self._spline.t0 + self._spline.duration - t
+                if remaining > self.params.min_reaim_time:
+                    # re-aim from the current reference: position, velocity and acceleration stay continuous
+                    self._spline = _Spline(t, remaining, self._spline(t), (self._back_posture(self.plan), zero, zero))
             if t >= self.plan.time - p.strike_time - 1e-9:
                 # the primitive starts from the swing-back reference, not the measured state: the reference
                 # is what the controller has been tracking, so the desired trajectory stays continuous
@@ -133,6 +141,9 @@ class Supervisor:
                 self.plan = None
                 return self.rest, zero, zero
         return self._spline(t)
+
+    def _back_posture(self, plan: HittingPlan) -> np.ndarray:
+        return np.clip(self.q_back + (plan.q - self.q_hit_demo), self.q_min, self.q_max)
 
     def _adopt(self, plan: HittingPlan, t: float) -> None:
         """Take a new plan, unless the hit it replaces is too close to change course."""
