@@ -451,6 +451,7 @@ def write_figures(out: Path, records: list[dict], cfg: Config) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
+    from matplotlib.ticker import MaxNLocator
 
     t = cfg.table
     fig = Figure(figsize=(5.0, 8.0))
@@ -488,6 +489,8 @@ def write_figures(out: Path, records: list[dict], cfg: Config) -> None:
     ax = fig.add_subplot()
     bars = ax.bar(list(counts), list(counts.values()), color="#4c72b0")
     ax.bar_label(bars)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.margins(y=0.12)  # room for the count above the tallest bar
     ax.set_ylabel("trials")
     ax.set_title(f"outcomes of {len(records)} trials")
     fig.tight_layout()

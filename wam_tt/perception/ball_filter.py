@@ -48,6 +48,7 @@ class CrossingPrediction:
     time_std: float
     position_cov: np.ndarray  # 3 × 3, the y row/column zero (the plane fixes y)
     n_bounces: int
+    bounce_y: tuple[float, ...] = ()  # where along the table the predicted bounces are [m]
 
 
 def _skew(a) -> np.ndarray:
@@ -307,4 +308,5 @@ class BallFilter:
         time_row = np.array([0.0, -1.0 / v[1], 0.0])
         return CrossingPrediction(self.time + tt, c.position, c.velocity,
                                   math.sqrt(max(float(time_row @ cov @ time_row), 0.0)),
-                                  proj @ cov @ proj.T, c.n_bounces)
+                                  proj @ cov @ proj.T, c.n_bounces,
+                                  tuple(float(b.position[1]) for b in c.bounces))

@@ -62,6 +62,7 @@ class Brain:
         self._static_points: list[np.ndarray] = []
         self.peak_qdd_des = 0.0
         self._last_plan_time = -np.inf
+        self._plan_spread = np.inf
         self._lead = s.strike_time + s.swing_back_time + 0.1
 
     # ---------------------------------------------------------------------------------------------- one tick
@@ -103,14 +104,22 @@ class Brain:
     def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane."""
         pred = self.tracker.predict_crossing(self.hitting.plane_y)
-        if pred is None or pred.velocity[1] >= 0 or pred.n_bounces > 1 or pred.time - t > self._lead:
+        if pred is None or pred.velocity[1] >= 0 or pred.time - t > self._lead:
             return None
-        # right after the bounce the filter is unsure for a few frames: once there is a plan, keep it until
-        # the prediction is trustworthy again, rather than swinging the arm after every noisy estimate
+        # a ball that bounces twice on the robot's half before the plane is not hit there (a serve may bounce
+        # on the server's half first)
+        if sum(y < 0 for y in pred.bounce_y) > 1:
+            return None
+        # right after a bounce the filter is unsure for a few frames: once there is a plan, keep it until the
+        # prediction is trustworthy again (or at least as sure as the one the plan came from), rather than
+        # swinging the arm after every noisy estimate
         spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
-        if self.plan is not None and spread > self.cfg.strategy.max_prediction_std:
+        if self.plan is not None and spread > max(self.cfg.strategy.max_prediction_std, self._plan_spread):
             return None
-        return self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
+        plan = self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
+        if plan is not None:
+            self._plan_spread = spread
+        return plan
 
     def _plan_static(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """The hanging ball: once its position is known from the cameras, one plan at the desired velocity."""
