@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from wam_tt import evaluation
 from wam_tt.config import ConfigError
 from wam_tt.world.launcher import BallStateError
 
@@ -16,6 +17,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="A simulated Barrett WAM playing table tennis in MuJoCo.")
 figures_app = typer.Typer(no_args_is_help=True, help="Regenerate the project's figures as PNG.")
 app.add_typer(figures_app, name="figures")
+evaluation.register(app)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML configuration file.")]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a config key: key=value (repeatable).")]

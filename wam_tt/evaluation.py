@@ -77,6 +77,26 @@ def _rate(k: int, n: int) -> dict:
     return {"count": k, "value": k / n if n else None, "ci95": [lo, hi]}
 
 
+#: per-trial figures of the strike (episode.run_trial): summarised by median, p95 and max where present
+_STRIKE_FIGURES = ("racket_speed_error", "racket_angle_error_deg", "racket_velocity_error", "prediction_error_m",
+                   "peak_joint_speed", "peak_desired_joint_acceleration", "joint_limit_violation_rad")
+
+
+def _strike_statistics(records: list[dict]) -> dict:
+    out = {}
+    for key in _STRIKE_FIGURES:
+        values = np.array([r[key] for r in records if r.get(key) is not None], dtype=float)
+        if values.size:
+            out[key] = {"count": int(values.size), "median": float(np.median(values)),
+                        "p95": float(np.percentile(values, 95)), "max": float(values.max())}
+    # the fraction of all control steps with a saturated torque: trials weighted by their simulated time
+    weights = np.array([r["sim_s"] for r in records if r.get("torque_saturation") is not None], dtype=float)
+    if weights.size and weights.sum() > 0:
+        fractions = np.array([r["torque_saturation"] for r in records if r.get("torque_saturation") is not None])
+        out["torque_saturation_fraction"] = float(fractions @ weights / weights.sum())
+    return out
+
+
 def summarize(records: list[dict], planned: int | None = None) -> dict:
     """The summary of trial records: rates with 95 % Wilson intervals, outcome counts, landing errors, times."""
     n = len(records)
@@ -93,6 +113,7 @@ def summarize(records: list[dict], planned: int | None = None) -> dict:
     return {
         "trials": n,
         "planned": n if planned is None else planned,
+        "strike": _strike_statistics(records),
         "complete": planned is None or n >= planned,
         "hit_rate": _rate(sum(bool(r["hit"]) for r in records), n),
         "return_rate": _rate(sum(bool(r["returned"]) for r in records), n),
@@ -682,6 +703,12 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"  hit rate    {_fmt_rate(s['hit_rate'])}")
         typer.echo(f"  return rate {_fmt_rate(s['return_rate'])}")
         typer.echo("  outcomes    " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v))
+        for key, figure in s["strike"].items():
+            if isinstance(figure, dict):
+                typer.echo(f"  {key:32s} median {figure['median']:.4g}, p95 {figure['p95']:.4g}, "
+                           f"max {figure['max']:.4g} ({figure['count']})")
+            else:
+                typer.echo(f"  {key:32s} {figure:.4f}")
         if s["landing"]:
             lnd = s["landing"]
             typer.echo(f"  landing error median {lnd['error_median_m']:.3f} m, p95 {lnd['error_p95_m']:.3f} m "

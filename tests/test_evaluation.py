@@ -1,0 +1,273 @@
+"""Batch evaluation (`wam-tt eval`): determinism over workers and backends, resume after a kill, the summary's
+numbers, and bad input (one line, exit 2, existing results untouched).
+
+Trials are shortened with `--set trial.duration=0.1` (about 40 ms each): the ball is still in flight, so every
+trial is `missed`; the returned and landing statistics are checked on hand-made trial records instead.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from wam_tt import evaluation
+from wam_tt.evaluation import trial_seed
+
+SHORT = ["--set", "trial.duration=0.1"]
+APP_SCRIPT = ("import typer, wam_tt.evaluation as e\n"
+              "app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)\n"
+              "e.register(app)\n"
+              "app.callback()(lambda: None)\n"
+              "app()\n")
+
+
+@pytest.fixture(scope="module")
+def app() -> typer.Typer:
+    app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+    evaluation.register(app)
+    app.callback()(lambda: None)  # keep `eval` a subcommand, as in the real wam-tt app
+    return app
+
+
+def run_eval(app: typer.Typer, *args: str):
+    return CliRunner().invoke(app, ["eval", *args])
+
+
+def trials_without_wall(out: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    for row in rows:
+        row.pop("wall_s")
+    return rows
+
+
+def summary_without_wall(out: Path) -> dict:
+    summary = json.loads((out / "summary.json").read_text())
+    summary.pop("wall_s")
+    return summary
+
+
+def snapshot(out: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+
+
+def record(index: int, outcome: str, landing=None, target=(0.0, 0.685), seed: int = 0) -> dict:
+    hit = outcome in ("returned", "hit", "net", "out")
+    return {"index": index, "seed": trial_seed(seed, index), "scenario": "launcher", "outcome": outcome, "hit": hit,
+            "returned": outcome == "returned", "landing_xy": list(landing) if landing else None,
+            "target_xy": list(target), "hit_time_s": 0.5 if hit else None, "racket_velocity_error": None,
+            "prediction_error_m": None, "sim_s": 1.0, "wall_s": 0.25, "torque_saturation": 0.0}
+
+
+# ----------------------------------------------------------------------------------------------- unit
+
+
+def test_trial_seeds_come_from_seed_sequence_and_depend_on_run_seed_and_index_only():
+    import numpy as np
+
+    seeds = [trial_seed(7, i) for i in range(100)]
+    assert len(set(seeds)) == 100 and all(0 <= s < 2**63 for s in seeds)
+    child = np.random.SeedSequence(7).spawn(4)[3]  # the same stream as SeedSequence.spawn's 4th child
+    assert trial_seed(7, 3) == int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
+    assert trial_seed(8, 3) != trial_seed(7, 3)
+
+
+def test_wilson_interval_matches_known_values():
+    # 10 of 20: the textbook Wilson 95 % interval is 0.299 .. 0.701
+    lo, hi = evaluation.wilson_interval(10, 20)
+    assert lo == pytest.approx(0.2993, abs=1e-4) and hi == pytest.approx(0.7007, abs=1e-4)
+    # 0 of 10: [0, z^2 / (n + z^2)]
+    z2 = evaluation.Z95**2
+    assert evaluation.wilson_interval(0, 10) == (0.0, pytest.approx(z2 / (10 + z2)))
+    assert evaluation.wilson_interval(10, 10) == (pytest.approx(10 / (10 + z2)), 1.0)
+
+
+def test_summary_against_hand_computed_numbers():
+    target = (0.0, 0.685)
+    records = [record(0, "returned", (0.0, 0.685 + 0.1)), record(1, "returned", (0.3, 0.685 + 0.4)),
+               record(2, "out", (0.0, 1.685)), record(3, "missed"), record(4, "net"),
+               record(5, "missed"), record(6, "hit"), record(7, "sim_error")]
+    s = evaluation.summarize(records)
+    assert s["trials"] == 8 and s["complete"]
+    assert s["outcomes"] == {"returned": 2, "hit": 1, "missed": 2, "net": 1, "out": 1, "sim_error": 1}
+    assert s["hit_rate"]["count"] == 5 and s["hit_rate"]["value"] == 5 / 8
+    assert s["return_rate"]["count"] == 2 and s["return_rate"]["value"] == 2 / 8
+    assert s["return_rate"]["ci95"] == list(evaluation.wilson_interval(2, 8))
+    errors = sorted([0.1, 0.5, 1.0])  # 0.3-0.4-0.5 triangle; 1 m long
+    assert all(math.isclose(r["target_xy"][1], target[1]) for r in records)
+    assert s["landing"]["count"] == 3
+    assert s["landing"]["error_median_m"] == pytest.approx(0.5)
+    assert s["landing"]["error_p95_m"] == pytest.approx(0.5 + 0.9 * (1.0 - 0.5))  # linear, rank 0.95 * 2 = 1.9
+    assert s["landing"]["error_mean_m"] == pytest.approx(sum(errors) / 3)
+    assert s["sim_s"] == 8.0 and s["wall_s"] == 2.0
+    assert evaluation.summarize([record(0, "missed")])["landing"] is None
+
+
+class FakeBackend:
+    """Hand-made records in trial order, optionally a KeyboardInterrupt after `stop_after` of them."""
+
+    name, workers = "fake", 1
+
+    def __init__(self, stop_after: int | None = None):
+        self.stop_after = stop_after
+
+    def start(self):
+        pass
+
+    def close(self):
+        pass
+
+    def run(self, spec, items):
+        for n, (i, _) in enumerate(items):
+            if self.stop_after is not None and n == self.stop_after:
+                raise KeyboardInterrupt
+            outcome = ("returned", "out", "missed")[i % 3]
+            landing = {"returned": (0.1 * (i % 5), 0.7), "out": (0.2, 1.6)}.get(outcome)
+            yield [record(i, outcome, landing, seed=spec.seed)]
+
+
+def test_interrupt_leaves_valid_files_and_resume_completes_them(tmp_path):
+    spec = evaluation.make_spec("launcher", 12, 3)
+    first = evaluation.evaluate(spec, tmp_path / "a", FakeBackend(stop_after=5))
+    assert first.interrupted and first.summary["trials"] == 5 and not first.summary["complete"]
+    assert len(trials_without_wall(tmp_path / "a")) == 5
+    assert {"landing.png", "outcomes.png", "config.toml"} <= set(os.listdir(tmp_path / "a"))
+    second = evaluation.evaluate(spec, tmp_path / "a", FakeBackend(), resume=True)
+    assert second.resumed_from == 5 and second.ran == 7 and second.summary["complete"]
+    evaluation.evaluate(spec, tmp_path / "b", FakeBackend())
+    assert snapshot(tmp_path / "a") == snapshot(tmp_path / "b")  # fake wall times are equal: whole files are
+    assert second.summary["landing"]["count"] == 8 and second.summary["outcomes"]["returned"] == 4
+
+
+# ----------------------------------------------------------------------------------------------- real trials
+
+
+@pytest.fixture(scope="module")
+def two_worker_run(tmp_path_factory, app) -> Path:
+    out = tmp_path_factory.mktemp("eval") / "w2"
+    result = run_eval(app, "--trials", "8", "--workers", "2", "--seed", "5", "--out", str(out), *SHORT)
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_same_seed_same_trials_with_one_and_two_workers(app, two_worker_run, tmp_path):
+    out1 = tmp_path / "w1"
+    result = run_eval(app, "--trials", "8", "--workers", "1", "--seed", "5", "--out", str(out1), *SHORT)
+    assert result.exit_code == 0, result.output
+    rows = trials_without_wall(two_worker_run)
+    assert rows == trials_without_wall(out1)
+    assert [r["index"] for r in rows] == list(range(8))
+    assert [r["seed"] for r in rows] == [trial_seed(5, i) for i in range(8)]
+    assert summary_without_wall(two_worker_run) == summary_without_wall(out1)
+    assert (two_worker_run / "config.toml").read_bytes() == (out1 / "config.toml").read_bytes()
+    for name in ("landing.png", "outcomes.png"):
+        assert (two_worker_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the saved config is a usable --config, and it is the resolved one
+    from wam_tt import config
+
+    assert config.load(out1 / "config.toml").trial.duration == 0.1
+
+
+def test_same_trials_with_the_ray_backend(two_worker_run, tmp_path):
+    pytest.importorskip("ray", reason="Ray is the [ray] extra: pip install -e '.[ray]'")
+    spec = evaluation.make_spec("launcher", 8, 5, overrides=SHORT[1:])
+    evaluation.evaluate(spec, tmp_path / "ray", evaluation.RayBackend(2))
+    assert trials_without_wall(tmp_path / "ray") == trials_without_wall(two_worker_run)
+
+
+def test_resume_after_sigkill_gives_the_files_of_an_uninterrupted_run(app, tmp_path):
+    args = ["eval", "--trials", "40", "--workers", "2", "--seed", "9", *SHORT]
+    proc = subprocess.Popen([sys.executable, "-c", APP_SCRIPT, *args, "--out", str(tmp_path / "killed")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    log = tmp_path / "killed" / "trials.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.exists() and log.read_bytes().count(b"\n") >= 6:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)  # the parent, its forkserver and its workers: a hard stop mid-run
+    proc.wait()
+    done = log.read_bytes().count(b"\n")
+    assert 6 <= done < 40
+    with open(log, "ab") as f:  # what a kill in the middle of a write could leave: a torn last line
+        f.write(b'{"index": 99, "seed": 12')
+
+    resumed = run_eval(app, *args[1:], "--out", str(tmp_path / "killed"), "--resume")
+    assert resumed.exit_code == 0, resumed.output
+    assert f"{done} resumed" in resumed.output
+    whole = run_eval(app, *args[1:], "--out", str(tmp_path / "whole"))
+    assert whole.exit_code == 0, whole.output
+    assert trials_without_wall(tmp_path / "killed") == trials_without_wall(tmp_path / "whole")
+    assert summary_without_wall(tmp_path / "killed") == summary_without_wall(tmp_path / "whole")
+    for name in ("config.toml", "landing.png", "outcomes.png"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
+
+# ----------------------------------------------------------------------------------------------- bad input
+
+
+def closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # nothing listens there once the socket is closed
+
+
+def bad_cases(tmp_path: Path) -> list[tuple[list[str], str]]:
+    corrupt_cfg = tmp_path / "corrupt.toml"
+    corrupt_cfg.write_text("[physics\ntimestep = ")
+    corrupt_states = tmp_path / "serves.json"
+    corrupt_states.write_text('[{"pos_x": 1}]')
+    return [
+        (["--trials", "0"], "--trials"),
+        (["--trials", "4", "--config", str(tmp_path / "missing.toml")], "missing.toml"),
+        (["--trials", "4", "--config", str(corrupt_cfg)], "corrupt.toml"),
+        (["--trials", "4", "--set", "table.cor=2"], "table.cor"),
+        (["--trials", "4", "--scenario", "replay", "--ball-states", str(tmp_path / "none.json")], "none.json"),
+        (["--trials", "4", "--scenario", "replay", "--ball-states", str(corrupt_states)], "serves.json"),
+        (["--trials", "4", "--scenario", "tennis"], "tennis"),
+        (["--trials", "4", "--backend", "slurm"], "slurm"),
+        (["--trials", "4", *SHORT, "--set", "table.friction=0.3"], "table.friction"),  # another config
+        (["--trials", "4", *SHORT, "--seed", "6"], "seed"),  # another run seed
+        (["--trials", "4", *SHORT], "--resume"),  # the same run, but without --resume
+        (["--trials", "3", *SHORT, "--resume"], "--trials 3"),  # fewer trials than are there
+        (["--trials", "4", *SHORT, "--resume", "--backend", "ray", "--address", f"127.0.0.1:{closed_port()}"],
+         "Ray"),  # unreachable: a closed port on this machine
+    ]
+
+
+def test_bad_input_is_one_line_exit_2_and_leaves_results_untouched(app, tmp_path):
+    out = tmp_path / "run"
+    assert run_eval(app, "--trials", "4", "--workers", "1", "--seed", "5", "--out", str(out), *SHORT).exit_code == 0
+    before = snapshot(out)
+    for args, needle in bad_cases(tmp_path):
+        result = run_eval(app, "--seed", "5", *args, "--workers", "1", "--out", str(out))
+        lines = [line for line in result.stderr.splitlines() if line.strip()]
+        assert result.exit_code == 2, (args, result.output)
+        assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("wam-tt: error:"), (args, lines)
+        assert snapshot(out) == before, args
+
+
+def test_the_real_command_line(tmp_path):
+    from wam_tt import cli
+
+    if "eval" not in {c.name or c.callback.__name__ for c in cli.app.registered_commands}:
+        pytest.skip("wam_tt/cli.py does not register the eval command yet")
+    out = tmp_path / "cli"
+    run = subprocess.run([sys.executable, "-m", "wam_tt.cli", "eval", "--trials", "3", "--workers", "1",
+                          "--out", str(out), *SHORT], capture_output=True, text=True, timeout=120, check=False)
+    assert run.returncode == 0, run.stderr
+    assert len(trials_without_wall(out)) == 3
+    bad = subprocess.run([sys.executable, "-m", "wam_tt.cli", "eval", "--trials", "0", "--out", str(out)],
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
