@@ -3,9 +3,8 @@
 await ──ball coming──▶ swing back ──strike start──▶ strike ──T──▶ follow through ──▶ return ──▶ await
 
 - await: hold the rest posture until there is a plan (the brain plans once the filter sees a ball coming).
-- swing back: a quintic to the swing-back posture, timed to end when the strike must begin. The posture is the
-  demonstration's, shifted in joint space by the plan's change of hitting posture, so that the strike covers
-  the demonstrated stroke wherever the ball is; it follows the plan while the arm swings back.
+- swing back: a quintic to the state from which the strike is the demonstrated stroke offset to the plan
+  (`_back_state`), timed to end when the strike must begin; it is re-aimed while the plan improves.
 - strike: the acceleration-safe hitting primitive of Kober et al. 2010, learned from the demonstration's strike
   segment; its goal (joint hitting posture), goal velocity (joint hitting velocity) and duration (time left to
   the hit) are re-targeted at every new plan, without a jump in position or velocity (DMP.configure). The goal
@@ -42,7 +41,7 @@ class SupervisorParams:
     return_time: float = 1.0           # [s] (MPI time2return)
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
     goal_filter_time: float = 0.04     # time constant of the goal filter on re-targeting [s]
-    min_reaim_time: float = 0.25       # the swing back is re-aimed at a new plan only this long before its end [s]
+    min_reaim_time: float = 0.15       # the swing back is re-aimed at a new plan only this long before its end [s]
     n_weights: int = 30
 
 
@@ -84,6 +83,7 @@ class Supervisor:
         strike = demo.segment("strike")
         self.q_back = demo.q[strike.start]
         self.q_hit_demo = demo.q[strike.stop - 1]
+        self.qd_hit_demo = demo.qd[strike.stop - 1]
         self.primitive = DMP(n, formulation="kober2010_safe", n_weights=self.params.n_weights, amplitude="unit")
         self.primitive.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike],
                                demo.qdd[strike])
@@ -114,15 +114,16 @@ class Supervisor:
                 return self.rest, zero, zero
             self._adopt(plan, t)
             start_strike = plan.time - p.strike_time
-            self._to("swing_back", t, self.rest, zero, zero, (self._back_posture(plan), zero, zero),
-                     min(p.swing_back_time, max(start_strike - t, 0.05)))
+            # the swing back ends when the strike begins: no pause in between, and time to re-aim
+            self._to("swing_back", t, self.rest, zero, zero, self._back_state(plan),
+                     max(start_strike - t, 0.05))
         if self.stage == "swing_back":
             if plan is not None and plan is not self.plan:
                 self._adopt(plan, t)
-                remaining = self._spline.t0 + self._spline.duration - t
-                if remaining > self.params.min_reaim_time:
+                remaining = self.plan.time - p.strike_time - t
+                if remaining > p.min_reaim_time:
                     # re-aim from the current reference: position, velocity and acceleration stay continuous
-                    self._spline = _Spline(t, remaining, self._spline(t), (self._back_posture(self.plan), zero, zero))
+                    self._spline = _Spline(t, remaining, self._spline(t), self._back_state(self.plan))
             if t >= self.plan.time - p.strike_time - 1e-9:
                 # the primitive starts from the swing-back reference, not the measured state: the reference
                 # is what the controller has been tracking, so the desired trajectory stays continuous
@@ -142,8 +143,16 @@ class Supervisor:
                 return self.rest, zero, zero
         return self._spline(t)
 
-    def _back_posture(self, plan: HittingPlan) -> np.ndarray:
-        return np.clip(self.q_back + (plan.q - self.q_hit_demo), self.q_min, self.q_max)
+    def _back_state(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the swing back must end for the strike to be the demonstrated one, offset to the plan.
+
+        For the hitting primitive, y(t) + Δg − Δġ (T − t) solves the same equation as y(t) with the goal and
+        goal velocity moved by Δg and Δġ (the moving target moves with it): the acceleration profile is the
+        demonstration's whatever the plan. So the strike starts at q_back + Δg − Δġ T moving at Δġ.
+        """
+        dg, dgd = plan.q - self.q_hit_demo, plan.qd - self.qd_hit_demo
+        q = np.clip(self.q_back + dg - dgd * self.params.strike_time, self.q_min, self.q_max)
+        return q, dgd, self._zero
 
     def _adopt(self, plan: HittingPlan, t: float) -> None:
         """Take a new plan, unless the hit it replaces is too close to change course."""
@@ -178,6 +187,6 @@ class Supervisor:
         if t + self.dt >= self.plan.time - 1e-9:
             # come to rest half the distance the hitting velocity would cover, short of the joint stops
             stop = np.clip(y + yd * p.follow_through_time / 2, self.q_min, self.q_max)
-            self._to("follow_through", t + self.dt, y, yd, ydd, (stop, self._zero, self._zero),
-                     p.follow_through_time)
+            # (y, yd, ydd) is the primitive's state at t: the spline that continues from it starts at t
+            self._to("follow_through", t, y, yd, ydd, (stop, self._zero, self._zero), p.follow_through_time)
         return y, yd, ydd

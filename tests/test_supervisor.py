@@ -1,0 +1,95 @@
+"""The stages and the hitting primitive on the arm, driven by hand-made plans (no simulator)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wam_tt import ballistics
+from wam_tt.config import Config
+from wam_tt.episode import PACKAGE_ROOT
+from wam_tt.robot.ik import RacketIK
+from wam_tt.robot.model import RobotModel
+from wam_tt.strategy import demonstration
+from wam_tt.strategy.hitting import HittingParams, HittingPlanner
+from wam_tt.strategy.supervisor import STAGES, Supervisor
+
+DT = 0.002
+
+
+@pytest.fixture(scope="module")
+def parts():
+    cfg = Config()
+    demo = demonstration.load(PACKAGE_ROOT / cfg.strategy.demonstration)
+    robot = RobotModel.from_config(cfg.robot, cfg.racket)
+    ik = RacketIK(robot, preferred=demo.q[demo.hit_index], preferred_velocity=demo.qd[demo.hit_index])
+    planner = HittingPlanner(HittingParams(), ballistics.from_config(cfg), ik, cfg.table.net_height)
+    rest = np.array(cfg.robot.rest_posture)
+    return cfg, demo, robot, planner, rest
+
+
+def _plan(planner, rest, hit_time, ball_pos, ball_vel):
+    planner.reset()
+    plan = planner.plan(0.0, hit_time, np.asarray(ball_pos, float), np.asarray(ball_vel, float), np.zeros(3), rest)
+    assert plan is not None
+    return plan
+
+
+def _run(supervisor, plans, until):
+    """plans: list of (time from which it is offered, plan)."""
+    out, t = [], 0.0
+    while t < until:
+        offered = [p for t0, p in plans if t >= t0]
+        q, qd, qdd = supervisor.desired(t, None, None, offered[-1] if offered else None)
+        out.append((t, supervisor.stage, q.copy(), qd.copy(), qdd.copy()))
+        t = round(t + DT, 9)
+    return out
+
+
+def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
+    cfg, demo, robot, planner, rest = parts
+    plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
+    sup = Supervisor(demo, planner, rest, DT)
+    trace = _run(sup, [(0.2, plan)], 3.0)
+    names = [s.name for s in sup.log.stages]
+    assert names == ["await", "swing_back", "strike", "follow_through", "return", "await"]
+    assert set(names) == set(STAGES)
+    # at the hitting time the desired state is the joint hitting posture and velocity
+    t, _, q, qd, _ = min(trace, key=lambda row: abs(row[0] - plan.time))
+    assert np.allclose(q, plan.q, atol=2e-3) and np.allclose(qd, plan.qd, atol=0.05)
+    # so the racket is on the predicted ball with the planned velocity
+    pos, _ = robot.racket_pose(q)
+    v, _ = robot.racket_velocity(q, qd)
+    assert np.linalg.norm(pos - plan.ball_pos) < 5e-3 and np.linalg.norm(v - plan.racket_vel) < 0.1
+    # back at rest at the end, within the MPI limits throughout
+    assert np.allclose(trace[-1][2], rest) and np.allclose(trace[-1][3], 0.0)
+    assert max(np.abs(row[3]).max() for row in trace) <= 10.0
+    assert max(np.abs(row[4]).max() for row in trace) <= 200.0
+
+
+def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
+    cfg, demo, robot, planner, rest = parts
+    first = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
+    second = _plan(planner, rest, 1.01, [0.2, -2.0, 0.95], [0.1, -2.1, -1.6])
+    sup = Supervisor(demo, planner, rest, DT)
+    trace = _run(sup, [(0.2, first), (0.75, second)], 1.3)
+    q = np.array([row[2] for row in trace])
+    qd = np.array([row[3] for row in trace])
+    # steps of the desired position and velocity stay those of a smooth motion (|q̇| dt, |q̈| dt)
+    assert np.abs(np.diff(q, axis=0)).max() < 10.0 * DT
+    assert np.abs(np.diff(qd, axis=0)).max() < 200.0 * DT
+    # the new hitting time and posture are met: the racket is on the new ball point with the new velocity
+    _, _, q_hit, qd_hit, _ = min(trace, key=lambda row: abs(row[0] - second.time))
+    pos, _ = robot.racket_pose(q_hit)
+    v, _ = robot.racket_velocity(q_hit, qd_hit)
+    assert np.linalg.norm(pos - second.ball_pos) < 0.01 and np.linalg.norm(v - second.racket_vel) < 0.15
+
+
+def test_no_strike_without_time(parts):
+    cfg, demo, robot, planner, rest = parts
+    plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
+    late = dataclasses.replace(plan, time=0.1)   # offered when the hit is due in 0.1 s
+    sup = Supervisor(demo, planner, rest, DT)
+    trace = _run(sup, [(0.0, late)], 0.3)
+    assert {row[1] for row in trace} == {"await"}
+    assert all(np.allclose(row[2], rest) for row in trace)
