@@ -131,7 +131,12 @@ class StrategyConfig:
     landing_time: float = _spec(0.8, lo=0.2, hi=3.0, doc="flight time from racket to landing [s] (MPI: 0.8)")
     net_clearance: float = _spec(0.04, lo=0.0, hi=1.0, doc="margin of the ball above the net [m]")
     max_racket_speed: float = _spec(6.0, lo=0.0, lo_open=True, doc="fastest racket the planner asks for [m/s]")
-    max_joint_speed: float = _spec(10.0, lo=0.0, lo_open=True, doc="fastest joint hitting velocity [rad/s] (MPI)")
+    max_joint_speed: float = _spec(6.0, lo=0.0, lo_open=True,
+                                   doc="fastest joint hitting velocity [rad/s]; the whole stroke stays under the "
+                                       "MPI 10 rad/s")
+    fallback_plane_offset: float = _spec(0.2, lo=0.0, hi=2.0,
+                                         doc="when the ball cannot be hit on the plane, try this much nearer "
+                                             "the table [m] (0: no fallback)")
     min_time_to_hit: float = _spec(0.15, lo=0.0, doc="no new plan closer than this to the hit [s]")
     max_prediction_std: float = _spec(0.03, lo=0.0, lo_open=True,
                                       doc="an existing plan is only replaced from predictions this certain [m]")

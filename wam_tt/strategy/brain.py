@@ -102,24 +102,37 @@ class Brain:
         return tau
 
     def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:
-        """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane."""
-        pred = self.tracker.predict_crossing(self.hitting.plane_y)
+        """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane.
+
+        A ball that cannot be hit there (out of reach, or only with a near-singular posture) is tried once more
+        on a plane nearer the table, where a ball that drops after its bounce is still higher.
+        """
+        plane = self.hitting.plane_y
+        plan, infeasible = self._plan_on(plane, t, q)
+        offset = self.cfg.strategy.fallback_plane_offset
+        if plan is None and infeasible and offset > 0:
+            plan, _ = self._plan_on(plane + offset, t, q)
+        return plan
+
+    def _plan_on(self, plane_y: float, t: float, q: np.ndarray) -> tuple[HittingPlan | None, bool]:
+        """A plan on the plane y = plane_y, and whether the planner found the ball there infeasible."""
+        pred = self.tracker.predict_crossing(plane_y)
         if pred is None or pred.velocity[1] >= 0 or pred.time - t > self._lead:
-            return None
+            return None, False
         # a ball that bounces twice on the robot's half before the plane is not hit there (a serve may bounce
         # on the server's half first)
         if sum(y < 0 for y in pred.bounce_y) > 1:
-            return None
+            return None, False
         # right after a bounce the filter is unsure for a few frames: once there is a plan, keep it until the
         # prediction is trustworthy again (or at least as sure as the one the plan came from), rather than
         # swinging the arm after every noisy estimate
         spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
         if self.plan is not None and spread > max(self.cfg.strategy.max_prediction_std, self._plan_spread):
-            return None
+            return None, False
         plan = self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
         if plan is not None:
             self._plan_spread = spread
-        return plan
+        return plan, plan is None
 
     def _plan_static(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """The hanging ball: once its position is known from the cameras, one plan at the desired velocity."""
