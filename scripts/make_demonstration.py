@@ -41,7 +41,8 @@ def make(cfg: Config) -> Demonstration:
     crossing = ballistics.plane_crossing(*centre, model, plane_y=params.plane_y)
     if crossing is None:
         raise SystemExit("the nominal launcher ball does not reach the hitting plane")
-    planner = HittingPlanner(params, model, ik, cfg.table.net_height)
+    planner = HittingPlanner(params, model, ik, cfg.table.net_height,
+                             racket_half_thickness=cfg.racket.thickness / 2)
     plan = planner.plan(0.0, crossing.time, crossing.position, crossing.velocity, crossing.spin, rest)
     if plan is None:
         raise SystemExit("no feasible hit for the nominal ball")
@@ -88,7 +89,7 @@ def main() -> None:
     plot(demo, args.figure)
     i = demo.hit_index
     print(f"wrote {args.out} ({len(demo.t)} samples at {1 / (demo.t[1] - demo.t[0]):.0f} Hz, {demo.t[-1]:.2f} s)")
-    print(f"hit at t = {demo.hit_time:.3f} s, racket at {np.round(demo.hit_racket_pos, 3)} m, "
+    print(f"hit at t = {demo.hit_time:.3f} s, ball at {np.round(demo.hit_racket_pos, 3)} m, racket "
           f"velocity {np.round(demo.hit_racket_vel, 3)} m/s, normal {np.round(demo.hit_racket_normal, 3)}")
     print(f"joint hitting velocity {np.round(demo.qd[i], 2)} rad/s")
     print(f"peak |q̇| {np.abs(demo.qd).max():.2f} rad/s (limit 10), peak |q̈| {np.abs(demo.qdd).max():.1f} rad/s² "

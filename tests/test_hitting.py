@@ -17,7 +17,9 @@ def planner():
     cfg = Config()
     model = RobotModel.from_config(cfg.robot, cfg.racket)
     ik = RacketIK(model, preferred=np.array(cfg.robot.rest_posture))
-    return cfg, ball_model(cfg), HittingPlanner(HittingParams(), ball_model(cfg), ik, cfg.table.net_height), model
+    hp = HittingPlanner(HittingParams(), ball_model(cfg), ik, cfg.table.net_height,
+                        racket_half_thickness=cfg.racket.thickness / 2)
+    return cfg, ball_model(cfg), hp, model
 
 
 def test_vacuum_shot_equals_the_parabola():
@@ -58,9 +60,12 @@ def test_plans_for_launcher_balls_send_them_to_the_target(planner):
         assert net_clearance(c.position, out, c.spin, model, cfg.table.net_height) >= HittingParams().net_clearance
         land = ballistics.propagate(c.position, out, c.spin, 1.5, model, dt=1e-3).bounces[0]
         assert np.linalg.norm(np.array(land.position[:2]) - plan.target) < 5e-3
-        # the joint goal puts the racket on the ball with the planned normal and velocity
+        # the joint goal puts the racket face on the ball (the centre a ball radius and half the blade's
+        # thickness behind it) with the planned normal and velocity
         pos, rot = robot.racket_pose(plan.q)
-        assert np.linalg.norm(pos - c.position) < 1e-3 and abs(abs(rot[:, 2] @ plan.normal) - 1) < 1e-4
+        face_offset = cfg.ball.radius + cfg.racket.thickness / 2
+        assert np.linalg.norm(pos - (c.position - face_offset * plan.normal)) < 1e-3
+        assert abs(abs(rot[:, 2] @ plan.normal) - 1) < 1e-4
         v, _ = robot.racket_velocity(plan.q, plan.qd)
         assert np.allclose(v, plan.racket_vel, atol=2e-2)
     assert planned >= 25

@@ -23,7 +23,8 @@ def parts():
     demo = demonstration.load(PACKAGE_ROOT / cfg.strategy.demonstration)
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
     ik = RacketIK(robot, preferred=demo.q[demo.hit_index], preferred_velocity=demo.qd[demo.hit_index])
-    planner = HittingPlanner(HittingParams(), ballistics.from_config(cfg), ik, cfg.table.net_height)
+    planner = HittingPlanner(HittingParams(), ballistics.from_config(cfg), ik, cfg.table.net_height,
+                             racket_half_thickness=cfg.racket.thickness / 2)
     rest = np.array(cfg.robot.rest_posture)
     return cfg, demo, robot, planner, rest
 
@@ -60,7 +61,8 @@ def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
     # so the racket is on the predicted ball with the planned velocity
     pos, _ = robot.racket_pose(q)
     v, _ = robot.racket_velocity(q, qd)
-    assert np.linalg.norm(pos - plan.ball_pos) < 5e-3 and np.linalg.norm(v - plan.racket_vel) < 0.1
+    face = plan.ball_pos - planner.contact_offset * plan.normal
+    assert np.linalg.norm(pos - face) < 5e-3 and np.linalg.norm(v - plan.racket_vel) < 0.1
     # back at rest at the end, within the MPI limits throughout
     assert np.allclose(trace[-1][2], rest) and np.allclose(trace[-1][3], 0.0)
     assert max(np.abs(row[3]).max() for row in trace) <= 10.0
@@ -82,7 +84,8 @@ def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
     _, _, q_hit, qd_hit, _ = min(trace, key=lambda row: abs(row[0] - second.time))
     pos, _ = robot.racket_pose(q_hit)
     v, _ = robot.racket_velocity(q_hit, qd_hit)
-    assert np.linalg.norm(pos - second.ball_pos) < 0.01 and np.linalg.norm(v - second.racket_vel) < 0.15
+    face = second.ball_pos - planner.contact_offset * second.normal
+    assert np.linalg.norm(pos - face) < 0.01 and np.linalg.norm(v - second.racket_vel) < 0.15
 
 
 def test_no_strike_without_time(parts):

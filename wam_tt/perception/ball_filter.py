@@ -88,6 +88,13 @@ class BallFilter:
     def covariance(self) -> np.ndarray:
         return self.kf.P.copy()
 
+    def position_at(self, t: float) -> np.ndarray | None:
+        """The estimated ball position at time t (predicted from the last frame), the estimate untouched."""
+        if not self.tracking:
+            return None
+        x = self.kf.x[:, 0]
+        return self._propagate(x, t - self.time)[0][:3] if t > self.time else x[:3].copy()
+
     def reset(self) -> None:
         self.tracking = False
         self.time = None

@@ -33,7 +33,7 @@ class BrainLog:
     qd_des: list[np.ndarray] = field(default_factory=list)
     qdd_des: list[np.ndarray] = field(default_factory=list)
     torque: list[np.ndarray] = field(default_factory=list)
-    estimate: list[np.ndarray | None] = field(default_factory=list)   # filtered ball position, when tracking
+    estimate: list[np.ndarray | None] = field(default_factory=list)   # filtered ball position now, when tracking
 
 
 class Brain:
@@ -50,7 +50,8 @@ class Brain:
                                      net_clearance=s.net_clearance, max_racket_speed=s.max_racket_speed,
                                      max_joint_speed=s.max_joint_speed, min_time_to_hit=s.min_time_to_hit)
         ik = RacketIK(self.robot, preferred=demo.q[demo.hit_index], preferred_velocity=demo.qd[demo.hit_index])
-        self.planner = HittingPlanner(self.hitting, self.ball_model, ik, cfg.table.net_height)
+        self.planner = HittingPlanner(self.hitting, self.ball_model, ik, cfg.table.net_height,
+                                      racket_half_thickness=cfg.racket.thickness / 2)
         dt = 1.0 / cfg.robot.control_rate
         self.supervisor = Supervisor(demo, self.planner, self.rest, dt,
                                      SupervisorParams(strike_time=s.strike_time, swing_back_time=s.swing_back_time,
@@ -98,7 +99,7 @@ class Brain:
             log.qd_des.append(qd_des)
             log.qdd_des.append(qdd_des)
             log.torque.append(tau)
-            log.estimate.append(self.tracker.filter.position if self.tracker.filter.tracking else None)
+            log.estimate.append(self.tracker.filter.position_at(t))
         return tau
 
     def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:

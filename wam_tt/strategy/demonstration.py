@@ -26,7 +26,7 @@ class Demonstration:
     qdd: np.ndarray            # (T, n)
     phase_times: np.ndarray    # start of each of PHASES, and the end: (5,) [s]
     hit_time: float            # [s]
-    hit_racket_pos: np.ndarray  # racket centre at the hit (3,)
+    hit_racket_pos: np.ndarray  # the ball centre the racket meets at the hit (3,)
     hit_racket_normal: np.ndarray
     hit_racket_vel: np.ndarray  # racket velocity at the hit (3,)
 

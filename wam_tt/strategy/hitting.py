@@ -4,7 +4,9 @@ From the ball filter's predicted crossing of the virtual hitting plane (a plane 
 robot), the planner takes the hitting point and time; solves, with the same ball model the filter uses (drag
 and Magnus), for the outgoing ball velocity that lands the ball on a target point of the opponent's half while
 clearing the net; and turns that into a racket normal and velocity by the inverse mirror law with the racket's
-restitution. The racket centre is put on the predicted ball centre. A feasibility check (reach through IK,
+restitution. The racket face is put on the predicted ball at the hitting time (MPI puts the centre of its thin
+racket on the ball centre; here the face is offset by the ball radius and half the blade's thickness, or the
+contact would come early). A feasibility check (reach through IK,
 joint limits, speed, time left) gives a defined fallback: first a longer, higher flight, then the table
 centre as target, and finally no strike (the arm stays where it is).
 """
@@ -34,7 +36,7 @@ class HittingParams:
 @dataclass
 class HittingPlan:
     time: float                 # absolute hitting time [s]
-    ball_pos: np.ndarray        # predicted ball centre at the hit = racket centre [m]
+    ball_pos: np.ndarray        # predicted ball centre at the hit [m]
     ball_vel_in: np.ndarray     # predicted incoming ball velocity [m/s]
     ball_vel_out: np.ndarray    # outgoing velocity that lands the ball on target [m/s]
     normal: np.ndarray          # racket face normal (unit)
@@ -90,11 +92,14 @@ def net_clearance(start: np.ndarray, vel: np.ndarray, spin: np.ndarray, model: b
 
 
 class HittingPlanner:
-    def __init__(self, params: HittingParams, model: ballistics.BallModel, ik: RacketIK, net_height: float):
+    def __init__(self, params: HittingParams, model: ballistics.BallModel, ik: RacketIK, net_height: float,
+                 racket_half_thickness: float = 0.0):
         self.params = params
         self.model = model
         self.ik = ik
         self.net_height = net_height
+        # the face touches the ball when the racket centre is this far behind the ball centre along the normal
+        self.contact_offset = model.radius + racket_half_thickness
         self._last_vout: np.ndarray | None = None
         self._last_q: np.ndarray | None = None
 
@@ -131,7 +136,8 @@ class HittingPlanner:
         normal, racket_vel = ballistics.racket_for_outgoing(ball_vel, vout, self.model.racket_cor)
         if np.linalg.norm(racket_vel) > p.max_racket_speed:
             return None
-        ik = self.ik.solve(ball_pos, normal, self._last_q if self._last_q is not None else q_now)
+        ik = self.ik.solve(ball_pos - self.contact_offset * normal, normal,
+                           self._last_q if self._last_q is not None else q_now)
         if not ik.converged:
             return None
         qd = self.ik.joint_velocity(ik.q, racket_vel)
@@ -155,7 +161,7 @@ class HittingPlanner:
         if speed == 0 or speed > self.params.max_racket_speed:
             return None
         normal = racket_vel / speed
-        ik = self.ik.solve(ball_pos, normal, q_now)
+        ik = self.ik.solve(ball_pos - self.contact_offset * normal, normal, q_now)
         if not ik.converged:
             return None
         qd = self.ik.joint_velocity(ik.q, racket_vel)

@@ -1,0 +1,54 @@
+"""End to end: seeded trials of each scenario, the brain seeing only camera frames and its encoders."""
+
+import json
+
+import numpy as np
+import pytest
+
+from wam_tt.config import load
+from wam_tt.episode import PACKAGE_ROOT, run_trial
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_launcher_balls_are_returned_within_the_mpi_limits(seed):
+    result, episode = run_trial(load(), "launcher", seed, keep_episode=True)
+    assert result.outcome == "returned" and result.hit
+    x, y = result.landing_xy
+    assert 0 < y < 1.37 and abs(x) < 0.7625
+    assert np.hypot(x - result.target_xy[0], y - result.target_xy[1]) < 0.3
+    extra = result.extra
+    assert extra["racket_speed_error"] < 0.1 and extra["racket_angle_error_deg"] < 10
+    assert result.prediction_error_m < 0.03
+    assert extra["peak_joint_speed"] <= 10.0 and extra["peak_desired_joint_acceleration"] <= 200.0
+    assert extra["joint_limit_violation_rad"] == 0.0 and extra["torque_saturation"] < 0.05
+    assert extra["stages"][:4] == ["await", "swing_back", "strike", "follow_through"]
+    # the recorded episode agrees with the verdict: the true ball ends on the far half
+    assert episode.ball_pos[-1][1] > 0
+    # the filter tracked the ball it never saw directly: its estimate follows the true ball
+    tracked = ~np.isnan(episode.estimate[:, 0])
+    before_hit = tracked & (episode.time < result.hit_time_s - 0.05)
+    assert before_hit.sum() > 100
+    err = np.linalg.norm(episode.estimate[before_hit] - episode.ball_pos[before_hit], axis=1)
+    assert np.median(err) < 0.02
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_hanging_ball_is_hit_at_the_desired_racket_velocity(seed):
+    result, _ = run_trial(load(), "hanging", seed)
+    assert result.hit
+    assert result.extra["racket_speed_error"] < 0.1 and result.extra["racket_angle_error_deg"] < 10
+    assert result.extra["stages"].count("strike") == 1     # one stroke, as in seed 000's experiment
+
+
+def test_real_serves_are_replayed_and_some_returned():
+    cfg = load(PACKAGE_ROOT / "configs" / "serves.toml")
+    outcomes = [run_trial(cfg, "replay", seed)[0].outcome for seed in range(6)]
+    assert outcomes.count("returned") >= 2
+
+
+def test_the_same_seed_gives_the_same_trial():
+    a, _ = run_trial(load(), "launcher", 7)
+    b, _ = run_trial(load(), "launcher", 7)
+    ja, jb = a.to_json(), b.to_json()
+    ja.pop("wall_s"), jb.pop("wall_s")
+    assert json.dumps(ja, sort_keys=True) == json.dumps(jb, sort_keys=True)
