@@ -91,7 +91,7 @@ def bare_steps(cfg, seconds: float) -> float:
     world = World(cfg)
     world.reset(episode.initial_ball(cfg, "launcher", 0, None), np.array(cfg.robot.rest_posture))
     m, d = world.model, world.data
-    n = int(round(seconds / m.opt.timestep))
+    n = round(seconds / m.opt.timestep)
     t0 = time.perf_counter()
     for _ in range(n):
         mujoco.mj_step(m, d)

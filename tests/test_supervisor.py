@@ -48,7 +48,7 @@ def _run(supervisor, plans, until):
 
 
 def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
-    cfg, demo, robot, planner, rest = parts
+    _cfg, demo, robot, planner, rest = parts
     plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
     sup = Supervisor(demo, planner, rest, DT)
     trace = _run(sup, [(0.2, plan)], 3.0)
@@ -56,7 +56,7 @@ def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
     assert names == ["await", "swing_back", "strike", "follow_through", "return", "await"]
     assert set(names) == set(STAGES)
     # at the hitting time the desired state is the joint hitting posture and velocity
-    t, _, q, qd, _ = min(trace, key=lambda row: abs(row[0] - plan.time))
+    _t, _, q, qd, _ = min(trace, key=lambda row: abs(row[0] - plan.time))
     assert np.allclose(q, plan.q, atol=2e-3) and np.allclose(qd, plan.qd, atol=0.05)
     # so the racket is on the predicted ball with the planned velocity
     pos, _ = robot.racket_pose(q)
@@ -70,7 +70,7 @@ def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
 
 
 def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
-    cfg, demo, robot, planner, rest = parts
+    _cfg, demo, robot, planner, rest = parts
     first = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
     second = _plan(planner, rest, 1.01, [0.2, -2.0, 0.95], [0.1, -2.1, -1.6])
     sup = Supervisor(demo, planner, rest, DT)
@@ -89,7 +89,7 @@ def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
 
 
 def test_no_strike_without_time(parts):
-    cfg, demo, robot, planner, rest = parts
+    _cfg, demo, _robot, planner, rest = parts
     plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
     late = dataclasses.replace(plan, time=0.1)   # offered when the hit is due in 0.1 s
     sup = Supervisor(demo, planner, rest, DT)

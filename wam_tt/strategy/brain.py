@@ -64,6 +64,7 @@ class Brain:
         self.peak_qdd_des = 0.0
         self._last_plan_time = -np.inf
         self._plan_spread = np.inf
+        self._plane_y: float | None = None
         self._lead = s.strike_time + s.swing_back_time + 0.1
 
     # ---------------------------------------------------------------------------------------------- one tick
@@ -88,7 +89,7 @@ class Brain:
                 self.plan = new_plan
                 self._last_plan_time = t
         elif self.supervisor.stage == "return":
-            self.plan = None
+            self.plan, self._plane_y, self._plan_spread = None, None, np.inf
         q_des, qd_des, qdd_des = self.supervisor.desired(t, q, qd, self.plan)
         tau = self.controller.torque(q, qd, q_des, qd_des, qdd_des)
         self.peak_qdd_des = max(self.peak_qdd_des, float(np.max(np.abs(qdd_des))))
@@ -108,12 +109,19 @@ class Brain:
         A ball that cannot be hit there (out of reach, or only with a near-singular posture) is tried once more
         on a plane nearer the table, where a ball that drops after its bounce is still higher.
         """
-        plane = self.hitting.plane_y
-        plan, infeasible = self._plan_on(plane, t, q)
+        if self._plane_y is not None:
+            # one plane per ball: switching planes mid-swing would change the hitting time abruptly
+            return self._plan_on(self._plane_y, t, q)[0]
         offset = self.cfg.strategy.fallback_plane_offset
-        if plan is None and infeasible and offset > 0:
-            plan, _ = self._plan_on(plane + offset, t, q)
-        return plan
+        planes = (self.hitting.plane_y, self.hitting.plane_y + offset) if offset > 0 else (self.hitting.plane_y,)
+        for plane_y in planes:
+            plan, infeasible = self._plan_on(plane_y, t, q)
+            if plan is not None:
+                self._plane_y = plane_y
+                return plan
+            if not infeasible:
+                return None
+        return None
 
     def _plan_on(self, plane_y: float, t: float, q: np.ndarray) -> tuple[HittingPlan | None, bool]:
         """A plan on the plane y = plane_y, and whether the planner found the ball there infeasible."""
@@ -131,6 +139,8 @@ class Brain:
         if self.plan is not None and spread > max(self.cfg.strategy.max_prediction_std, self._plan_spread):
             return None, False
         plan = self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
+        if plan is not None and not self.supervisor.can_strike(plan):
+            plan = None
         if plan is not None:
             self._plan_spread = spread
         return plan, plan is None

@@ -41,6 +41,7 @@ class SupervisorParams:
     return_time: float = 1.0           # [s] (MPI time2return)
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
     goal_filter_time: float = 0.04     # time constant of the goal filter on re-targeting [s]
+    max_start_speed: float = 4.0       # fastest joint speed the swing back may hand over to the strike [rad/s]
     min_reaim_time: float = 0.15       # the swing back is re-aimed at a new plan only this long before its end [s]
     n_weights: int = 30
 
@@ -142,6 +143,14 @@ class Supervisor:
                 self.plan = None
                 return self.rest, zero, zero
         return self._spline(t)
+
+    def can_strike(self, plan: HittingPlan) -> bool:
+        """Whether the demonstrated stroke, offset to this plan, starts inside the joint limits and at a speed
+        the arm can reach in its swing back (a plan far from the demonstration cannot be struck cleanly)."""
+        dg, dgd = plan.q - self.q_hit_demo, plan.qd - self.qd_hit_demo
+        start = self.q_back + dg - dgd * self.params.strike_time
+        return bool(np.all(start >= self.q_min) and np.all(start <= self.q_max)
+                    and np.max(np.abs(dgd)) <= self.params.max_start_speed)
 
     def _back_state(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where the swing back must end for the strike to be the demonstrated one, offset to the plan.
