@@ -16,29 +16,39 @@ from pathlib import Path
 import numpy as np
 
 from wam_tt import ballistics
-from wam_tt.config import Config
+from wam_tt.config import Config, load
+from wam_tt.episode import DEFAULT_BALL_STATES
 from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.demonstration import PHASES, Demonstration, scripted_forehand
 from wam_tt.strategy.hitting import HittingParams, HittingPlanner
 from wam_tt.validation import ball_model
+from wam_tt.world.launcher import load_ball_states
 
 ROOT = Path(__file__).resolve().parent.parent
 DURATIONS = (0.5, 0.45, 0.25, 1.0)       # swing back, strike, follow through, return [s] (MPI: 1 s return)
 BACKSWING = np.array([0.05, -0.30, -0.05])  # racket offset of the swing-back posture from the hitting point [m]
 
 
-def make(cfg: Config) -> Demonstration:
+def nominal_ball(cfg: Config, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ball the teacher demonstrates on: the centre of the launcher box, or the median real serve."""
+    if source == "serves":
+        states = load_ball_states(DEFAULT_BALL_STATES, cfg.table.height)
+        return tuple(np.median(np.array([getattr(s, k) for s in states]), axis=0) for k in ("pos", "vel", "spin"))
+    launcher = cfg.launcher
+    return tuple((np.array(lo) + np.array(hi)) / 2 for lo, hi in (
+        (launcher.position_min, launcher.position_max), (launcher.velocity_min, launcher.velocity_max),
+        (launcher.spin_min, launcher.spin_max)))
+
+
+def make(cfg: Config, source: str = "launcher") -> Demonstration:
     model = ball_model(cfg)
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
     rest = np.array(cfg.robot.rest_posture)
     ik = RacketIK(robot, preferred=rest)
-    params = HittingParams()
-    launcher = cfg.launcher
-    centre = [(np.array(lo) + np.array(hi)) / 2 for lo, hi in (
-        (launcher.position_min, launcher.position_max), (launcher.velocity_min, launcher.velocity_max),
-        (launcher.spin_min, launcher.spin_max))]
-    crossing = ballistics.plane_crossing(*centre, model, plane_y=params.plane_y)
+    params = HittingParams(plane_y=cfg.strategy.plane_y, target=tuple(cfg.strategy.target),
+                           landing_time=cfg.strategy.landing_time)
+    crossing = ballistics.plane_crossing(*nominal_ball(cfg, source), model, plane_y=params.plane_y)
     if crossing is None:
         raise SystemExit("the nominal launcher ball does not reach the hitting plane")
     planner = HittingPlanner(params, model, ik, cfg.table.net_height,
@@ -83,8 +93,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "models" / "demos" / "forehand.npz")
     parser.add_argument("--figure", type=Path, default=ROOT / "docs" / "img" / "forehand_demonstration.png")
+    parser.add_argument("--config", type=Path, default=None, help="configuration (mount, hitting plane)")
+    parser.add_argument("--nominal", choices=("launcher", "serves"), default="launcher",
+                        help="the ball demonstrated on: launcher box centre or median real serve")
     args = parser.parse_args()
-    demo = make(Config())
+    demo = make(load(args.config), args.nominal)
     demo.save(args.out)
     plot(demo, args.figure)
     i = demo.hit_index
