@@ -146,11 +146,12 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
             if keep_episode:
                 log_q.append(q)
                 log_qd.append(qd)
+            world.step(tau, 0)   # the motors hold this command for the whole control period
             for _ in range(substeps):
-                world.step(tau)
+                world.step()
                 now = world.time
                 truth_t.append(now)
-                truth_pos.append(world.ball_truth().pos)
+                truth_pos.append(world.ball_position())
                 n_events = len(judge.events)
                 judge.observe(world.model, world.data, now)
                 if len(judge.events) > n_events:

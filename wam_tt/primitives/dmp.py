@@ -192,6 +192,7 @@ class DMP:
         self._cache_key = None
         self._cache = None
         self._state = None
+        self._step_table = None
         self._refresh()
 
     # ----------------------------------------------------------------------------------------- configuration
@@ -433,7 +434,7 @@ class DMP:
         self._step_forcing[:, :n] = (self._W * (self._kappa * self.amplitude)[:, None]).T
         self._step_forcing[:, n] = 1.0
         self._step_spring = self._spring_coefficients()
-        self._step_table = None
+        # the step table depends on (dt, duration) only and is keyed by them: a new goal keeps it
         if self._state is not None:
             self._state["valid"] = False
 

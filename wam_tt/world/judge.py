@@ -103,8 +103,10 @@ class Judge(Referee):
         self._touching: set[str] = set()
 
     def observe(self, model: mujoco.MjModel, data: mujoco.MjData, time: float) -> None:
-        touching = set()
         ncon = data.ncon
+        if not ncon and not self._touching:
+            return   # the common case: the ball in flight, nothing to do
+        touching = set()
         if ncon:
             geoms = data.contact.geom[:ncon]
             rows = np.nonzero((geoms[:, 0] == self._ball) | (geoms[:, 1] == self._ball))[0]

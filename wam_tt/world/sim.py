@@ -59,11 +59,17 @@ class World:
         mujoco.mj_forward(m, d)
         d.qvel[self._bv] -= 0.5 * self.timestep * d.qacc[self._bv]
 
-    def step(self, torque: np.ndarray, n: int = 1) -> None:
+    def step(self, torque: np.ndarray | None = None, n: int = 1) -> None:
+        """Advance n physics steps; `torque` (joint order) replaces the motor commands if given."""
         d = self.data
-        d.ctrl[self.scene.arm_actuators] = torque
+        if torque is not None:
+            d.ctrl[self.scene.arm_actuators] = torque
         for _ in range(n):
             mujoco.mj_step(self.model, d)
+
+    def ball_position(self) -> np.ndarray:
+        """The ball centre now (ground truth), without the rest of `ball_truth`: cheap enough for every step."""
+        return self.data.qpos[self._bq][:3].copy()
 
     def check_stable(self) -> None:
         """Raise SimulationError if MuJoCo warned of bad accelerations or states (call once in a while)."""
