@@ -128,10 +128,10 @@ class Supervisor:
             if t >= self.plan.time - p.strike_time - 1e-9:
                 # the primitive starts from the swing-back reference, not the measured state: the reference
                 # is what the controller has been tracking, so the desired trajectory stays continuous
-                ref = self._spline(t)
+                ref = self._within_limits(*self._spline(t))
                 self._start_strike(t, ref[0], ref[1])
                 return ref
-            return self._spline(t)
+            return self._within_limits(*self._spline(t))
         if self.stage == "strike":
             return self._strike_step(t, plan)
         if self._spline.done(t):
@@ -151,6 +151,24 @@ class Supervisor:
         start = self.q_back + dg - dgd * self.params.strike_time
         return bool(np.all(start >= self.q_min) and np.all(start <= self.q_max)
                     and np.max(np.abs(dgd)) <= self.params.max_start_speed)
+
+    def _within_limits(self, q, qd, qdd):
+        """The swing back ends moving, and a quintic that ends moving can overshoot: hold a joint at its soft
+        limit rather than drive it into the stop."""
+        out = (q < self.q_min) | (q > self.q_max)
+        if out.any():
+            q = np.clip(q, self.q_min, self.q_max)
+            qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
+        return q, qd, qdd
+
+    def _follow_through_time(self, y: np.ndarray, yd: np.ndarray) -> float:
+        """Come to rest over the follow-through time, covering half the distance the hitting velocity would;
+        sooner where a joint would otherwise reach its stop (a clipped target would make the spline overshoot)."""
+        room = np.where(yd > 0, self.q_max - y, y - self.q_min)
+        speed = np.abs(yd)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            limit = np.where(speed > 1e-9, 2.0 * np.maximum(room, 0.0) / speed, np.inf)
+        return float(np.clip(min(self.params.follow_through_time, limit.min()), 0.05, self.params.follow_through_time))
 
     def _back_state(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where the swing back must end for the strike to be the demonstrated one, offset to the plan.
@@ -194,8 +212,7 @@ class Supervisor:
             self.primitive.configure(goal=self._goal, goal_velocity=self._goal_velocity)
         y, yd, ydd = self.primitive.step(self.dt)
         if t + self.dt >= self.plan.time - 1e-9:
-            # come to rest half the distance the hitting velocity would cover, short of the joint stops
-            stop = np.clip(y + yd * p.follow_through_time / 2, self.q_min, self.q_max)
             # (y, yd, ydd) is the primitive's state at t: the spline that continues from it starts at t
-            self._to("follow_through", t, y, yd, ydd, (stop, self._zero, self._zero), p.follow_through_time)
+            duration = self._follow_through_time(y, yd)
+            self._to("follow_through", t, y, yd, ydd, (y + yd * duration / 2, self._zero, self._zero), duration)
         return y, yd, ydd
