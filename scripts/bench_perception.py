@@ -118,7 +118,7 @@ def replay_brain(cfg: config_mod.Config, flight: Flight, plane_y: float, lead_ti
     frames = sorted(flight.frames, key=lambda f: f.delivery_time)
     queries = sorted(((flight.crossing_time - lead, lead) for lead in lead_times), reverse=True)
     pred: dict[float, tuple[float, float] | None] = {}
-    state_err, update_us = [], []
+    state_err, update_us, tri_us = [], [], []
 
     def ask(lead):
         c = tracker.predict_crossing(plane_y)
@@ -128,7 +128,9 @@ def replay_brain(cfg: config_mod.Config, flight: Flight, plane_y: float, lead_ti
     for f in frames:
         while queries and queries[-1][0] < f.delivery_time:
             ask(queries.pop()[1])
+        t0 = time.perf_counter()
         point = tracker.triangulator.triangulate(f.detections)
+        tri_us.append((time.perf_counter() - t0) * 1e6)
         if point is None:
             continue
         t0 = time.perf_counter()
@@ -143,7 +145,7 @@ def replay_brain(cfg: config_mod.Config, flight: Flight, plane_y: float, lead_ti
                                   np.linalg.norm(tracker.filter.velocity - flight.vel[k])))
     while queries:
         ask(queries.pop()[1])
-    return {"pred": pred, "state_err": state_err, "update_us": update_us}
+    return {"pred": pred, "state_err": state_err, "update_us": update_us, "triangulate_us": tri_us}
 
 
 def triangulation_figures(cfg: config_mod.Config, flights: list[Flight], percent: int, seed: int) -> dict:
@@ -261,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     serve_curve = prediction_figures(serve_results)
     frame_us = [u for fl in flights for u in fl.frame_us]
     update_us = [u for r in results for u in r["update_us"]]
+    tri_us = [u for r in results for u in r["triangulate_us"]]
     figures = {
         "plane_y": args.plane_y,
         "flights": len(results),
@@ -273,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         "filter_update_us": float(np.median(update_us)),
         "filter_update_p99_us": float(np.percentile(update_us, 99)),
         "camera_frame_us": float(np.median(frame_us)),
+        "triangulation_frame_us": float(np.median(tri_us)),  # per delivered frame, with occlusion and outliers
+        "triangulation_frame_mean_us": float(np.mean(tri_us)),
         "real_serves": {"flights": len(serve_results), "sampled": len(serve_balls),
                         "prediction_150ms": _pick(serve_curve["0.15"]), "prediction_curve": serve_curve,
                         "filter_state": state_figures(serve_results) if serve_results else None},
@@ -308,7 +313,9 @@ def _print_table(f: dict) -> None:
                 print(f"  {1e3 * float(lead):5.0f}  {100 * v['median_m']:6.2f} / {100 * v['p95_m']:6.2f}"
                       f"   {1e3 * v['timing_median_s']:6.2f}   (n = {v['n']}, no prediction: {v['missing']})")
     print(f"speed: filter update + plane prediction {f['filter_update_us']:.1f} us (median), "
-          f"p99 {f['filter_update_p99_us']:.1f} us; camera frame {f['camera_frame_us']:.1f} us")
+          f"p99 {f['filter_update_p99_us']:.1f} us; camera frame {f['camera_frame_us']:.1f} us; "
+          f"triangulation {f['triangulation_frame_us']:.1f} us per frame (median), "
+          f"mean {f['triangulation_frame_mean_us']:.1f} us")
 
 
 if __name__ == "__main__":

@@ -429,3 +429,63 @@ def test_inverse_mirror_law_round_trip():
     np.testing.assert_allclose(bl.racket_rebound(v_in, racket_vel, normal, 0.78), v_out, atol=1e-12)
     with pytest.raises(ValueError):
         bl.racket_for_outgoing([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 0.78)
+
+
+# ---------------------------------------------------------------------------------------------------- fast paths
+
+
+def _plane_crossing_by_advance(pos, vel, spin, model, plane_y, direction, max_time, dt):
+    """plane_crossing as the plain loop of `_Ball.advance` steps (what its fast path must reproduce exactly)."""
+    ball = bl._Ball(pos, vel, spin, model)
+    while ball.t < max_time:
+        h = min(dt, max_time - ball.t)
+        if h <= 1e-12:
+            break
+        if ball.advance(h, True, plane_y, direction):
+            return ball
+    return None
+
+
+def test_plane_crossing_fast_path_is_bit_identical_to_the_step_loop():
+    rng = np.random.default_rng(8)
+    model = BallModel(buoyancy=True)
+    n_bounced = n_none = 0
+    for i in range(400):
+        pos = [rng.uniform(-1.0, 1.0), rng.uniform(-1.5, 2.5), rng.uniform(0.7, 1.6)]
+        vel = [rng.uniform(-2.0, 2.0), rng.uniform(-12.0, 3.0), rng.uniform(-4.0, 4.0)]
+        spin = rng.uniform(-300.0, 300.0, 3)
+        plane_y, direction = (-2.22, -1) if i % 3 else (0.5, 1)
+        max_time, dt = (2.0, bl.DEFAULT_DT) if i % 2 else (0.77, 0.03)  # a cut last step
+        fast = bl.plane_crossing(pos, vel, spin, model, plane_y, direction, max_time=max_time, dt=dt)
+        ref = _plane_crossing_by_advance(pos, vel, spin, model, plane_y, direction, max_time, dt)
+        assert (fast is None) == (ref is None)
+        if fast is None:
+            n_none += 1
+            continue
+        n_bounced += fast.n_bounces > 0
+        assert fast.time == ref.t
+        assert fast.position.tolist() == list(ref.s[:3]) and fast.velocity.tolist() == list(ref.s[3:])
+        assert fast.spin.tolist() == list(ref.w)
+        assert [(b.time, b.position.tolist()) for b in fast.bounces] == [(b.time, b.position.tolist())
+                                                                         for b in ref.bounces]
+    assert n_bounced > 20 and n_none > 20
+
+
+def test_off_table_shortcut_agrees_with_locating_the_contact():
+    """`_off_table_throughout` only answers "no bounce" when locating the contact would find it beside the table."""
+    rng = np.random.default_rng(9)
+    model = BallModel(buoyancy=True)
+    skipped = 0
+    for _ in range(3000):
+        s0 = (rng.uniform(-1.5, 1.5), rng.uniform(-2.5, 2.5), model.contact_height + rng.uniform(0.0, 0.05),
+              rng.uniform(-5, 5), rng.uniform(-12, 12), rng.uniform(-6, -0.5))
+        ball = bl._Ball(s0[:3], s0[3:], rng.uniform(-300, 300, 3), model)
+        h = 0.04
+        s1 = bl._rk4_scalar(s0, h, ball.coeffs)
+        g0, g1 = s0[2] - ball.contact_z, s1[2] - ball.contact_z
+        if not (g0 > 0 >= g1) or not ball._off_table_throughout(s0, h):
+            continue
+        skipped += 1
+        _, s = bl._locate(s0, g0, g1, h, 2, ball.contact_z, ball.coeffs)
+        assert not ball._over_table(s)
+    assert skipped > 100

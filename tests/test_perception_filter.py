@@ -152,3 +152,27 @@ def test_crossing_prediction_covariance_is_consistent(cfg):
         ratios.append(abs(pred.time - truth.time) / pred.time_std)
     assert np.median(ratios) < 3.0
     assert pred.position[1] == pytest.approx(PLANE_Y)
+
+
+def test_fused_update_is_filterpys_update():
+    """BallFilter's update step (`_kalman_update`) leaves the filterpy object as `KalmanFilter.update` would."""
+    from filterpy.kalman import KalmanFilter
+
+    from wam_tt.perception.ball_filter import _H, _kalman_update
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        a = rng.normal(size=(9, 9))
+        p = a @ a.T + 0.1 * np.eye(9)
+        b = rng.normal(size=(3, 3)) * 1e-3
+        r = b @ b.T + 1e-6 * np.eye(3)
+        x = rng.normal(size=(9, 1))
+        z = rng.normal(size=3)
+        ref, ours = KalmanFilter(dim_x=9, dim_z=3), KalmanFilter(dim_x=9, dim_z=3)
+        for kf in (ref, ours):
+            kf.H, kf.x, kf.P = _H, x.copy(), p.copy()
+        ref.update(z[:, None], R=r)
+        _kalman_update(ours, z, r)
+        for name in ("x", "P", "y", "S", "SI", "K", "z", "x_post", "P_post"):
+            np.testing.assert_allclose(getattr(ours, name), getattr(ref, name), rtol=1e-9, atol=1e-12, err_msg=name)
+        assert ours.log_likelihood == pytest.approx(ref.log_likelihood, rel=1e-9)

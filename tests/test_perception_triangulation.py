@@ -70,3 +70,70 @@ def test_accuracy_on_launcher_flights_at_one_percent_outliers(cfg):
     assert np.median(errors) <= 0.005
     assert failures / n <= 0.01
     # the reported covariance is the right size: normalised errors have a mean square near 3 (chi2, 3 dof)
+
+
+def _reference_triangulate(tri, detections):
+    """The numpy formulation (depth-reweighted DLT, pairwise consensus) the float implementation writes out."""
+    import itertools
+
+    def solve(idx, xn):
+        rot, t = tri._rot[idx], tri._t[idx]
+        a = np.concatenate([xn[:, :1] * rot[:, 2] - rot[:, 0], xn[:, 1:] * rot[:, 2] - rot[:, 1]])
+        b = np.concatenate([t[:, 0] - xn[:, 0] * t[:, 2], t[:, 1] - xn[:, 1] * t[:, 2]])
+        x = np.linalg.solve(a.T @ a, a.T @ b)
+        w = np.tile(1.0 / np.maximum(np.einsum("kj,j->k", rot[:, 2], x) + t[:, 2], 1e-3), 2)
+        return np.linalg.solve((a * w[:, None]).T @ (a * w[:, None]), (a * w[:, None]).T @ (b * w))
+
+    def reproject(x, idx, uv):
+        pc = np.einsum("kij,j->ki", tri._rot[idx], x) + tri._t[idx]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            err = np.hypot(*(tri._f[idx, None] * pc[:, :2] / pc[:, 2:] + tri._c[idx] - uv).T)
+        return np.where(pc[:, 2] > 0, err, np.inf)
+
+    if len(detections) < 2:
+        return None
+    idx = np.array([d.camera for d in detections])
+    uv = np.array([(d.u, d.v) for d in detections])
+    xn = (uv - tri._c[idx]) / tri._f[idx, None]
+    x = solve(idx, xn)
+    if np.all(reproject(x, idx, uv) < tri.threshold):
+        return x, idx
+    best, best_key = None, (0, np.inf)
+    for i, j in itertools.combinations(range(len(idx)), 2):
+        e = reproject(solve(idx[[i, j]], xn[[i, j]]), idx, uv)
+        if e[i] >= tri.threshold or e[j] >= tri.threshold:
+            continue
+        key = (int((e < tri.threshold).sum()), float(np.sum(e[e < tri.threshold] ** 2)))
+        if key[0] > best_key[0] or (key[0] == best_key[0] and key[1] < best_key[1]):
+            best, best_key = e < tri.threshold, key
+    if best is None:
+        return None
+    sel = np.flatnonzero(best)
+    x = solve(idx[sel], xn[sel])
+    return (x, idx[sel]) if np.all(reproject(x, idx[sel], uv[sel]) < tri.threshold) else None
+
+
+def test_float_triangulation_matches_the_numpy_formulation(cfg):
+    """The plain-float DLT, consensus and covariance give the numpy formulation's answers (25 % outliers)."""
+    p = dataclasses.replace(cfg.perception, outlier_rate=0.25, dropout_rate=0.05)
+    rig = CameraRig(p, np.random.default_rng(3))
+    tri = Triangulator(cameras_from_config(p), p.reprojection_threshold, p.pixel_noise)
+    b = Launcher(cfg.launcher).sample(5)
+    traj = ballistics.propagate(b.pos, b.vel, b.spin, 1.0, ballistics.from_config(cfg), dt=0.005)
+    n_robust = 0
+    for t, x in zip(traj.times, traj.positions):
+        dets = rig.capture(x, t).detections
+        ref, point = _reference_triangulate(tri, dets), tri.triangulate(dets)
+        assert (ref is None) == (point is None)
+        if ref is None:
+            continue
+        n_robust += len(ref[1]) < len(dets)
+        assert point.cameras == tuple(int(i) for i in ref[1])
+        np.testing.assert_allclose(point.position, ref[0], rtol=1e-10, atol=1e-12)
+        rot = tri._rot[ref[1]]
+        pc = np.einsum("kij,j->ki", rot, ref[0]) + tri._t[ref[1]]
+        z, f = pc[:, 2:3], tri._f[ref[1], None]
+        j = np.concatenate([f / z * (rot[:, 0] - pc[:, 0:1] / z * rot[:, 2]),
+                            f / z * (rot[:, 1] - pc[:, 1:2] / z * rot[:, 2])])
+        np.testing.assert_allclose(point.covariance, tri.sigma**2 * np.linalg.inv(j.T @ j), rtol=1e-8, atol=1e-18)
+    assert n_robust > 10  # the consensus path was exercised

@@ -348,27 +348,28 @@ def _rk4_scalar(s, h, coeffs):
     x, y, z, vx, vy, vz = s
     kd, mx, my, mz, g = coeffs
     sq = math.sqrt
+    kd = -kd
 
-    c = -kd * sq(vx * vx + vy * vy + vz * vz)
+    c = kd * sq(vx * vx + vy * vy + vz * vz)
     a1x = c * vx + my * vz - mz * vy
     a1y = c * vy + mz * vx - mx * vz
     a1z = c * vz + mx * vy - my * vx - g
 
     hh = 0.5 * h
     ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
-    c = -kd * sq(ux * ux + uy * uy + uz * uz)
+    c = kd * sq(ux * ux + uy * uy + uz * uz)
     a2x = c * ux + my * uz - mz * uy
     a2y = c * uy + mz * ux - mx * uz
     a2z = c * uz + mx * uy - my * ux - g
 
     ux, uy, uz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
-    c = -kd * sq(ux * ux + uy * uy + uz * uz)
+    c = kd * sq(ux * ux + uy * uy + uz * uz)
     a3x = c * ux + my * uz - mz * uy
     a3y = c * uy + mz * ux - mx * uz
     a3z = c * uz + mx * uy - my * ux - g
 
     ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
-    c = -kd * sq(ux * ux + uy * uy + uz * uz)
+    c = kd * sq(ux * ux + uy * uy + uz * uz)
     a4x = c * ux + my * uz - mz * uy
     a4y = c * uy + mz * ux - mx * uz
     a4z = c * uz + mx * uy - my * ux - g
@@ -418,22 +419,20 @@ def _locate(s0, g0, g1, h, axis, level, coeffs):
 class _Ball:
     """Mutable single-ball state for the float path, with its model constants unpacked once."""
 
-    __slots__ = ("bounces", "coeffs", "contact_z", "half_l", "half_w", "model", "s", "t", "w")
+    __slots__ = ("bounces", "coeffs", "contact_z", "g_eff", "half_l", "half_w", "model", "s", "t", "w")
 
     def __init__(self, pos, vel, spin, model: BallModel):
         self.s = (*_floats3(pos, "pos"), *_floats3(vel, "vel"))
         self.model = model
         self.t = 0.0
         self.bounces: list[Bounce] = []
-        self.contact_z = model.contact_height
-        self.half_w = 0.5 * model.table_width
-        self.half_l = 0.5 * model.table_length
+        self.contact_z, self.half_w, self.half_l, self.g_eff = _model_constants(model)
         self._set_spin(_floats3(spin, "spin"))
 
     def _set_spin(self, w):
         self.w = w
         m = self.model
-        self.coeffs = (m.drag_k, m.magnus * w[0], m.magnus * w[1], m.magnus * w[2], m.effective_gravity)
+        self.coeffs = (m.drag_k, m.magnus * w[0], m.magnus * w[1], m.magnus * w[2], self.g_eff)
 
     def _bounce_in(self, s0, s1, h):
         """(τ, state at contact) if the ball bottom reaches the table top within this step, else None."""
@@ -447,23 +446,49 @@ class _Ball:
             if s0[5] < 0 and g0 > -self.model.radius and self._over_table(s0):
                 return 0.0, s0
             return None
+        if self._off_table_throughout(s0, h):
+            return None  # wherever in the step the ball reaches the table plane, it is beside the table
         tau, s = _locate(s0, g0, g1, h, 2, self.contact_z, self.coeffs)
         return (tau, s) if self._over_table(s) else None
+
+    def _off_table_throughout(self, s0, h) -> bool:
+        """True if every RK4 sub-step of length τ ∈ [0, h] from s0 ends with the centre beside the table, so the
+        contact ``_locate`` would find (always at such a τ) is not a bounce: the exact outcome, without locating.
+
+        The sub-step's position is p0 + τ v0 + τ²/6 (a₁ + a₂ + a₃) with stage accelerations
+        |aᵢ| ≤ k|uᵢ|² + |C_M ω| |uᵢ| + g at stage velocities |u₂| ≤ |v0| + h|a₁|/2, |u₃| ≤ |v0| + h|a₂|/2; a
+        coordinate further from the table than h |v0_i| + h²/6 Σ|aᵢ| (plus a rounding margin) stays off it.
+        """
+        x, y, _, vx, vy, vz = s0
+        kd, mx, my, mz, g = self.coeffs
+        spin = math.sqrt(mx * mx + my * my + mz * mz)
+        u = math.sqrt(vx * vx + vy * vy + vz * vz)
+        a1 = (kd * u + spin) * u + g
+        u2 = u + 0.5 * h * a1
+        a2 = (kd * u2 + spin) * u2 + g
+        u3 = u + 0.5 * h * a2
+        a3 = (kd * u3 + spin) * u3 + g
+        reach = h * h / 6.0 * (a1 + a2 + a3) * (1.0 + 1e-9) + 1e-9
+        return abs(x) - h * abs(vx) - reach > self.half_w or abs(y) - h * abs(vy) - reach > self.half_l
 
     def _over_table(self, s) -> bool:
         return abs(s[0]) <= self.half_w and abs(s[1]) <= self.half_l
 
-    def advance(self, h, bounce, plane_y=None, direction=-1):
+    def advance(self, h, bounce, plane_y=None, direction=-1, first=None):
         """Advance by h, bouncing on the table. Returns True, stopped at the crossing, if the ball crosses the
         plane y = plane_y moving in ``direction`` within the step.
 
         A step holds at most one bounce: the bounced state starts the rest of the step on the table moving up,
-        which the contact test ignores (see the module docstring on rolling).
+        which the contact test ignores (see the module docstring on rolling). ``first``: the RK4 step of length h
+        from the current state, if the caller has already taken it.
         """
         remaining = h
         while True:
             s0 = self.s
-            s1 = _rk4_scalar(s0, remaining, self.coeffs)
+            if first is None:
+                s1 = _rk4_scalar(s0, remaining, self.coeffs)
+            else:
+                s1, first = first, None
             # Cheap test first: most steps end above the table plane.
             hit = self._bounce_in(s0, s1, remaining) if bounce and s1[2] <= self.contact_z else None
             seg_len, seg_end = hit if hit else (remaining, s1)
@@ -492,11 +517,28 @@ class _Ball:
         self._set_spin(w_out)
 
 
+# Per-model constants of the float path (contact height, table half width and half length, effective gravity),
+# keyed by id with the model kept alongside (so the id cannot be reused while the entry lives): BallModel is frozen.
+_MODEL_CONSTANTS: dict[int, tuple[BallModel, tuple[float, float, float, float]]] = {}
+
+
+def _model_constants(model: BallModel) -> tuple[float, float, float, float]:
+    entry = _MODEL_CONSTANTS.get(id(model))
+    if entry is not None and entry[0] is model:
+        return entry[1]
+    consts = (model.contact_height, 0.5 * model.table_width, 0.5 * model.table_length, model.effective_gravity)
+    if len(_MODEL_CONSTANTS) >= 64:
+        _MODEL_CONSTANTS.clear()
+    _MODEL_CONSTANTS[id(model)] = (model, consts)
+    return consts
+
+
 def _floats3(a, name: str) -> tuple[float, float, float]:
     if isinstance(a, np.ndarray):
         a = a.tolist()
     try:
-        x, y, z = (float(c) for c in a)
+        x, y, z = a
+        x, y, z = float(x), float(y), float(z)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be 3 numbers, got {a!r}") from None
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
@@ -532,6 +574,14 @@ def propagate(pos, vel, spin, duration: float, model: BallModel, dt: float = DEF
 def propagate_state(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
                     bounce: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[Bounce]]:
     """Like ``propagate`` but only the final (pos, vel, spin) and the bounces: the filter's predict step."""
+    s, bounces = _propagate_floats(pos, vel, spin, duration, model, dt, bounce)
+    return np.array(s[:3]), np.array(s[3:6]), np.array(s[6:]), bounces
+
+
+def _propagate_floats(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
+                      bounce: bool = True) -> tuple[tuple[float, ...], list[Bounce]]:
+    """``propagate_state`` with the final state as 9 plain floats (pos, vel, spin): the ball filter's predict step
+    makes one 9-vector of them, without three arrays in between (it runs at the camera rate)."""
     _check_step(dt)
     if not duration >= 0:
         raise ValueError(f"duration must be non-negative, got {duration!r}")
@@ -541,7 +591,7 @@ def propagate_state(pos, vel, spin, duration: float, model: BallModel, dt: float
         h = duration / n
         for _ in range(n):
             ball.advance(h, bounce)
-    return np.array(ball.s[:3]), np.array(ball.s[3:]), np.array(ball.w), ball.bounces
+    return (*ball.s, *ball.w), ball.bounces
 
 
 def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: int = -1,
@@ -559,14 +609,77 @@ def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: 
         raise ValueError(f"max_time must be non-negative, got {max_time!r}")
     ball = _Ball(pos, vel, spin, model)
     plane_y = float(plane_y)
-    while ball.t < max_time:
-        h = min(dt, max_time - ball.t)
-        if h <= 1e-12:
+    # Fast path: a step without a bounce that ends on the near side of the plane is the same RK4 step that
+    # ``advance`` would take (``_rk4_scalar`` written out on local floats, operation for operation, so the result
+    # is bit-identical), taken here without the method's bookkeeping; any other step (a bounce or the crossing
+    # inside it) goes through ``advance`` from the same state, reusing that first RK4 step.
+    contact_z = ball.contact_z
+    sq = math.sqrt
+    t = ball.t
+    x, y, z, vx, vy, vz = ball.s
+    nk, mx, my, mz, g = ball.coeffs
+    nk = -nk
+    hh, p, q = 0.5 * dt, dt * dt / 6.0, dt / 6.0
+    while t < max_time:
+        h = max_time - t
+        if dt <= h:
+            h = dt
+        elif h <= 1e-12:
             break
-        if ball.advance(h, bounce, plane_y, direction):
-            s = ball.s
-            return PlaneCrossing(ball.t, np.array(s[:3]), np.array(s[3:]), np.array(ball.w), len(ball.bounces),
-                                 ball.bounces)
+        else:  # the last step, cut at max_time
+            hh, p, q = 0.5 * h, h * h / 6.0, h / 6.0
+        c = nk * sq(vx * vx + vy * vy + vz * vz)
+        a1x = c * vx + my * vz - mz * vy
+        a1y = c * vy + mz * vx - mx * vz
+        a1z = c * vz + mx * vy - my * vx - g
+        ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
+        c = nk * sq(ux * ux + uy * uy + uz * uz)
+        a2x = c * ux + my * uz - mz * uy
+        a2y = c * uy + mz * ux - mx * uz
+        a2z = c * uz + mx * uy - my * ux - g
+        ux, uy, uz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
+        c = nk * sq(ux * ux + uy * uy + uz * uz)
+        a3x = c * ux + my * uz - mz * uy
+        a3y = c * uy + mz * ux - mx * uz
+        a3z = c * uz + mx * uy - my * ux - g
+        ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
+        c = nk * sq(ux * ux + uy * uy + uz * uz)
+        a4x = c * ux + my * uz - mz * uy
+        a4y = c * uy + mz * ux - mx * uz
+        a4z = c * uz + mx * uy - my * ux - g
+        y1 = y + h * vy + p * (a1y + a2y + a3y)
+        z1 = z + h * vz + p * (a1z + a2z + a3z)
+        # a step ending at the table plane may hold a bounce: from above it is located in ``advance``; from at or
+        # below it (a ball past the table, falling) ``_bounce_in`` decides without locating anything
+        if bounce and z1 <= contact_z:
+            s0 = (x, y, z, vx, vy, vz)
+            s1 = (x + h * vx + p * (a1x + a2x + a3x), y1, z1, vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
+                  vy + q * (a1y + 2.0 * (a2y + a3y) + a4y), vz + q * (a1z + 2.0 * (a2z + a3z) + a4z))
+            slow = z > contact_z or ball._bounce_in(s0, s1, h) is not None
+        else:
+            slow = False
+        if slow or (y - plane_y) * direction < 0 <= (y1 - plane_y) * direction:
+            if not slow:
+                s0 = (x, y, z, vx, vy, vz)
+                s1 = (x + h * vx + p * (a1x + a2x + a3x), y1, z1, vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
+                      vy + q * (a1y + 2.0 * (a2y + a3y) + a4y), vz + q * (a1z + 2.0 * (a2z + a3z) + a4z))
+            ball.s, ball.t = s0, t
+            if ball.advance(h, bounce, plane_y, direction, first=s1):
+                s = ball.s
+                return PlaneCrossing(ball.t, np.array(s[:3]), np.array(s[3:]), np.array(ball.w),
+                                     len(ball.bounces), ball.bounces)
+            t = ball.t
+            x, y, z, vx, vy, vz = ball.s
+            nk, mx, my, mz, g = ball.coeffs
+            nk = -nk
+        else:
+            # positions first: they use the velocities at the start of the step
+            x = x + h * vx + p * (a1x + a2x + a3x)
+            y, z = y1, z1
+            vx = vx + q * (a1x + 2.0 * (a2x + a3x) + a4x)
+            vy = vy + q * (a1y + 2.0 * (a2y + a3y) + a4y)
+            vz = vz + q * (a1z + 2.0 * (a2z + a3z) + a4z)
+            t += h
     return None
 
 

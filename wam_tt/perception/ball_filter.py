@@ -15,6 +15,11 @@ Measurements are triangulated 3D points (linear H) with the triangulation's cova
 the Mahalanobis distance of the innovation. A track starts from a gravity-and-drag fit of the first points,
 restarts after a gap or after several consecutive gated points (a new ball), and is reset when the robot's own
 racket, whose pose the brain knows from its kinematics, meets the estimated ball.
+
+Speed (one update with the plane prediction, at 200 Hz): the state and covariance live in filterpy's
+KalmanFilter; the predict step is computed here (as before), and the update step is filterpy's own equations with
+the products by H = [I 0] written as the row/column picks they are (`_kalman_update`, checked against
+`KalmanFilter.update` in the tests), sharing S⁻¹ with the gate; 3 × 3 algebra is plain floats.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ if TYPE_CHECKING:
     from wam_tt.perception.triangulation import Point3
 
 _H = np.hstack([np.eye(3), np.zeros((3, 6))])
-_I3 = np.eye(3)
+_I9 = np.eye(9)
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (reference/ball.md); a little slack for the model
 _RACKET_HALF_THICKNESS = 0.012
 
@@ -51,8 +56,50 @@ class CrossingPrediction:
     bounce_y: tuple[float, ...] = ()  # where along the table the predicted bounces are [m]
 
 
-def _skew(a) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+def _inv3(s: np.ndarray) -> tuple[np.ndarray, tuple[float, ...]]:
+    """S⁻¹ of a 3 × 3 matrix by its adjugate, in plain floats (np.linalg.inv costs ~4 µs on 3 × 3), as an array
+    and as the 9 floats row by row. A singular S raises numpy's LinAlgError, as np.linalg.inv does."""
+    (s00, s01, s02), (s10, s11, s12), (s20, s21, s22) = s.tolist()
+    c00, c01, c02 = s11 * s22 - s12 * s21, s12 * s20 - s10 * s22, s10 * s21 - s11 * s20
+    det = s00 * c00 + s01 * c01 + s02 * c02
+    if det == 0.0 or not math.isfinite(det):
+        inv = np.linalg.inv(s)
+        return inv, tuple(inv.ravel().tolist())
+    d = 1.0 / det
+    # inverse[i][j] = cofactor(j, i) / det
+    f = (c00 * d, (s02 * s21 - s01 * s22) * d, (s01 * s12 - s02 * s11) * d,
+         c01 * d, (s00 * s22 - s02 * s20) * d, (s02 * s10 - s00 * s12) * d,
+         c02 * d, (s01 * s20 - s00 * s21) * d, (s00 * s11 - s01 * s10) * d)
+    return np.array(f).reshape(3, 3), f
+
+
+def _kalman_update(kf: KalmanFilter, z: np.ndarray, r: np.ndarray, s: np.ndarray | None = None,
+                  s_inv: np.ndarray | None = None) -> None:
+    """filterpy 2.0's ``KalmanFilter.update(z, R=r)`` for the position measurement H = [I₃ 0]; the state, the
+    covariance and filterpy's bookkeeping (y, S, SI, K, z, x_post, P_post, the lazy likelihoods) are left in ``kf``
+    exactly as filterpy leaves them.
+
+    Same equations (innovation y = z - Hx, S = H P Hᵀ + R, K = P Hᵀ S⁻¹, x += K y, Joseph form
+    P = (I - KH) P (I - KH)ᵀ + K R Kᵀ), with the products by H, which only pick rows and columns, written as those
+    picks: they were half of filterpy's cost (with its reshape, deepcopy and 3 × 3 numpy inverse) and give the same
+    numbers (a product by 0 or 1 adds nothing). S and S⁻¹ may be passed in when the caller (the gate) has them.
+    """
+    x, p = kf.x, kf.P
+    z = z.reshape(3, 1) if type(z) is np.ndarray else np.asarray(z, dtype=float).reshape(3, 1)
+    y = z - x[:3]
+    if s is None:
+        s = p[:3, :3] + r
+    if s_inv is None:
+        s_inv = _inv3(s)[0]
+    k = p[:, :3] @ s_inv
+    kf.x = x + k @ y
+    i_kh = _I9.copy()
+    i_kh[:, :3] -= k
+    kf.P = i_kh @ p @ i_kh.T + k @ r @ k.T
+    kf.y, kf.S, kf.SI, kf.K, kf.z = y, s, s_inv, k, z.copy()
+    kf.x_post = kf.x.copy()
+    kf.P_post = kf.P.copy()
+    kf._log_likelihood = kf._likelihood = kf._mahalanobis = None
 
 
 class BallFilter:
@@ -69,6 +116,7 @@ class BallFilter:
         self._last_racket_side: float | None = None
         self.n_updates = self.n_gated = self.n_inits = 0
         self._q_cache: dict[float, np.ndarray] = {}
+        self._q_last: tuple[float, np.ndarray | None] = (math.nan, None)  # the last dt asked (almost always 1/rate)
 
     # ------------------------------------------------------------------------------------------- state
 
@@ -105,27 +153,63 @@ class BallFilter:
     # ------------------------------------------------------------------------------------------- predict
 
     def _propagate(self, x: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
-        p, v, w, bounces = ballistics.propagate_state(x[:3], x[3:6], x[6:], dt, self.model,
-                                                        dt=min(max(dt, 1e-6), 0.02))
-        return np.concatenate([p, v, w]), bool(bounces)
+        # ballistics.propagate_state on plain floats in and out: the float path converts its inputs anyway
+        xl = x.tolist()
+        s, bounces = ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, self.model,
+                                                  dt=min(max(dt, 1e-6), 0.02))
+        return np.array(s), bool(bounces)
 
     def _flight_jacobian(self, x: np.ndarray, dt: float) -> np.ndarray:
         """Φ ≈ I + M dt + M² dt²/2, M the flight ODE linearised at x: M = [[0, I, 0], [0, A_v, A_ω], [0, 0, 0]].
 
-        Written out block by block (M² = [[0, A_v, A_ω], [0, A_v², A_v A_ω], 0]): a third of the cost of 9 × 9
-        products, which matters at 200 Hz.
+        Written out block by block (M² = [[0, A_v, A_ω], [0, A_v², A_v A_ω], 0]) in plain floats: the 3 × 3
+        blocks are too small for numpy to pay, and this runs at 200 Hz. A_v = -k (‖v‖ I + v vᵀ/‖v‖) + C_M [ω]×,
+        A_ω = -C_M [v]×.
         """
-        v, w = x[3:6], x[6:]
-        speed = max(math.sqrt(float(v @ v)), 1e-9)
+        vx, vy, vz, wx, wy, wz = x[3:].tolist()
+        speed = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-9)
         m = self.model
-        a_v = -m.drag_k * (speed * _I3 + np.outer(v, v) / speed) + m.magnus * _skew(w)
-        a_w = -m.magnus * _skew(v)
+        k, cm = m.drag_k, m.magnus
+        # A_v, row-major
+        a00 = -k * (speed + vx * vx / speed)
+        a01 = -k * (vx * vy / speed) - cm * wz
+        a02 = -k * (vx * vz / speed) + cm * wy
+        a10 = -k * (vy * vx / speed) + cm * wz
+        a11 = -k * (speed + vy * vy / speed)
+        a12 = -k * (vy * vz / speed) - cm * wx
+        a20 = -k * (vz * vx / speed) - cm * wy
+        a21 = -k * (vz * vy / speed) + cm * wx
+        a22 = -k * (speed + vz * vz / speed)
+        # A_ω = -C_M [v]×
+        b01, b02, b12 = cm * vz, -cm * vy, cm * vx
+        b10, b20, b21 = -b01, -b02, -b12
         h2 = 0.5 * dt * dt
-        phi = np.eye(9)
-        phi[0:3, 3:6] += dt * _I3 + h2 * a_v
-        phi[0:3, 6:9] = h2 * a_w
-        phi[3:6, 3:6] += dt * a_v + h2 * (a_v @ a_v)
-        phi[3:6, 6:9] = dt * a_w + h2 * (a_v @ a_w)
+        # A_v², A_v A_ω
+        q00 = a00 * a00 + a01 * a10 + a02 * a20
+        q01 = a00 * a01 + a01 * a11 + a02 * a21
+        q02 = a00 * a02 + a01 * a12 + a02 * a22
+        q10 = a10 * a00 + a11 * a10 + a12 * a20
+        q11 = a10 * a01 + a11 * a11 + a12 * a21
+        q12 = a10 * a02 + a11 * a12 + a12 * a22
+        q20 = a20 * a00 + a21 * a10 + a22 * a20
+        q21 = a20 * a01 + a21 * a11 + a22 * a21
+        q22 = a20 * a02 + a21 * a12 + a22 * a22
+        r00, r01, r02 = a01 * b10 + a02 * b20, a00 * b01 + a02 * b21, a00 * b02 + a01 * b12
+        r10, r11, r12 = a11 * b10 + a12 * b20, a10 * b01 + a12 * b21, a10 * b02 + a11 * b12
+        r20, r21, r22 = a21 * b10 + a22 * b20, a20 * b01 + a22 * b21, a20 * b02 + a21 * b12
+        phi = _I9.copy()
+        # rows 0-5, columns 3-8, row by row: [dt I + h2 A_v, h2 A_ω] over [I + dt A_v + h2 A_v², dt A_ω + h2 A_v A_ω]
+        phi[0:6, 3:].flat = (
+            dt + h2 * a00, h2 * a01, h2 * a02, 0.0, h2 * b01, h2 * b02,
+            h2 * a10, dt + h2 * a11, h2 * a12, h2 * b10, 0.0, h2 * b12,
+            h2 * a20, h2 * a21, dt + h2 * a22, h2 * b20, h2 * b21, 0.0,
+            1.0 + (dt * a00 + h2 * q00), dt * a01 + h2 * q01, dt * a02 + h2 * q02,
+            h2 * r00, dt * b01 + h2 * r01, dt * b02 + h2 * r02,
+            dt * a10 + h2 * q10, 1.0 + (dt * a11 + h2 * q11), dt * a12 + h2 * q12,
+            dt * b10 + h2 * r10, h2 * r11, dt * b12 + h2 * r12,
+            dt * a20 + h2 * q20, dt * a21 + h2 * q21, 1.0 + (dt * a22 + h2 * q22),
+            dt * b20 + h2 * r20, dt * b21 + h2 * r21, h2 * r22,
+        )
         return phi
 
     def _numeric_jacobian(self, x: np.ndarray, dt: float) -> np.ndarray:
@@ -140,9 +224,12 @@ class BallFilter:
 
     def _process_noise(self, dt: float) -> np.ndarray:
         """White-acceleration noise on (p, v), a slow random walk on spin; cached (dt is almost always 1/rate)."""
+        if dt == self._q_last[0]:
+            return self._q_last[1]
         key = round(dt, 9)
         cached = self._q_cache.get(key)
         if cached is not None:
+            self._q_last = (dt, cached)
             return cached
         q = self.cfg.process_noise**2
         out = np.zeros((9, 9))
@@ -187,9 +274,12 @@ class BallFilter:
         if not self.tracking:
             return self._collect(point)
         self.predict(t)
-        innovation = point.position - self.kf.x[:3, 0]
+        # the gate: Mahalanobis distance of the innovation, with the S and S⁻¹ the update then uses
         s = self.kf.P[:3, :3] + point.covariance
-        d2 = float(innovation @ np.linalg.solve(s, innovation))
+        s_inv, (i00, i01, i02, i10, i11, i12, i20, i21, i22) = _inv3(s)
+        y0, y1, y2 = (point.position - self.kf.x[:3, 0]).tolist()
+        d2 = (y0 * (i00 * y0 + i01 * y1 + i02 * y2) + y1 * (i10 * y0 + i11 * y1 + i12 * y2)
+              + y2 * (i20 * y0 + i21 * y1 + i22 * y2))
         if d2 > self.cfg.gate:
             self.n_gated += 1
             self._rejects.append(point)
@@ -201,7 +291,7 @@ class BallFilter:
                     self._collect(q)
             return False
         self._rejects.clear()
-        self.kf.update(point.position[:, None], R=point.covariance)
+        _kalman_update(self.kf, point.position, point.covariance, s, s_inv)
         self.n_updates += 1
         return True
 
@@ -302,18 +392,44 @@ class BallFilter:
         """
         if not self.tracking:
             return None
-        x = self.kf.x[:, 0]
-        c = ballistics.plane_crossing(x[:3], x[3:6], x[6:], self.model, plane_y, direction, max_time=max_time)
+        xl = self.kf.x.ravel().tolist()
+        c = ballistics.plane_crossing(xl[:3], xl[3:6], xl[6:], self.model, plane_y, direction, max_time=max_time)
         if c is None:
             return None
+        tt = c.time
+        vx, vy, vz = c.velocity.tolist()
+        bounce_y = tuple(float(b.position[1]) for b in c.bounces)
+        if vy == 0.0:  # not a real crossing; numpy gives the inf/nan figures that plain floats cannot
+            return self._crossing_numpy(c, bounce_y)
+        # cov = Φ P Φᵀ, Φ = [I, tt I]: the position covariance after tt of constant velocity
+        (p0, p1, p2, p3, p4, p5) = self.kf.P[:6, :6].tolist()
+        c00 = (p0[0] + tt * p3[0]) + tt * (p0[3] + tt * p3[3])
+        c01 = (p0[1] + tt * p3[1]) + tt * (p0[4] + tt * p3[4])
+        c02 = (p0[2] + tt * p3[2]) + tt * (p0[5] + tt * p3[5])
+        c10 = (p1[0] + tt * p4[0]) + tt * (p1[3] + tt * p4[3])
+        c11 = (p1[1] + tt * p4[1]) + tt * (p1[4] + tt * p4[4])
+        c12 = (p1[2] + tt * p4[2]) + tt * (p1[5] + tt * p4[5])
+        c20 = (p2[0] + tt * p5[0]) + tt * (p2[3] + tt * p5[3])
+        c21 = (p2[1] + tt * p5[1]) + tt * (p2[4] + tt * p5[4])
+        c22 = (p2[2] + tt * p5[2]) + tt * (p2[5] + tt * p5[5])
+        # a position error δ moves the crossing by δy / v_y in time and by -v δy / v_y in place: proj = I - v e_yᵀ/v_y,
+        # whose y row is zero; proj cov projᵀ written out for the x and z rows
+        rx, rz = vx / vy, vz / vy
+        t00, t01, t02 = c00 - rx * c10, c01 - rx * c11, c02 - rx * c12
+        t20, t21, t22 = c20 - rz * c10, c21 - rz * c11, c22 - rz * c12
+        pos_cov = np.array(((t00 - rx * t01, 0.0, t02 - rz * t01), (0.0, 0.0, 0.0), (t20 - rx * t21, 0.0, t22 - rz * t21)))
+        q = -1.0 / vy
+        return CrossingPrediction(self.time + tt, c.position, c.velocity, math.sqrt(max(q * c11 * q, 0.0)),
+                                  pos_cov, c.n_bounces, bounce_y)
+
+    def _crossing_numpy(self, c: ballistics.PlaneCrossing, bounce_y: tuple[float, ...]) -> CrossingPrediction:
+        """The same figures in numpy (inf/nan for a crossing with v_y = 0, which the float path cannot divide)."""
         tt = c.time
         phi = np.hstack([np.eye(3), tt * np.eye(3)])
         cov = phi @ self.kf.P[:6, :6] @ phi.T
         v = c.velocity
-        # a position error δ moves the crossing by δy / v_y in time and by -v δy / v_y in place
         proj = np.eye(3) - np.outer(v, [0.0, 1.0, 0.0]) / v[1]
         time_row = np.array([0.0, -1.0 / v[1], 0.0])
         return CrossingPrediction(self.time + tt, c.position, c.velocity,
                                   math.sqrt(max(float(time_row @ cov @ time_row), 0.0)),
-                                  proj @ cov @ proj.T, c.n_bounces,
-                                  tuple(float(b.position[1]) for b in c.bounces))
+                                  proj @ cov @ proj.T, c.n_bounces, bounce_y)

@@ -132,38 +132,44 @@ class CameraRig:
         self.cameras = cameras_from_config(cfg)
         self.rng = rng
         self.period = 1.0 / cfg.rate
-        # stacked calibrations: the four projections of a frame are one small matrix product
         self._rot = np.array([c.rotation for c in self.cameras])
         self._pos = np.array([c.position for c in self.cameras])
         self._origins = [c.position.copy() for c in self.cameras]
+        # per camera as plain floats (rotation rows, position): four 3-vector projections are cheaper in floats
+        # than as numpy calls on tiny arrays
+        self._calib = [(*c.rotation.ravel().tolist(), *c.position.tolist()) for c in self.cameras]
 
     def capture(self, true_ball_pos, time: float, occluders: Occluders | None = None) -> Frame:
         """One exposure at ``time`` of the ball whose true centre is ``true_ball_pos`` (world side only)."""
         cfg, rng = self.cfg, self.rng
         n = len(self.cameras)
         pos = np.asarray(true_ball_pos, dtype=float)
-        pc = np.einsum("kij,kj->ki", self._rot, pos - self._pos)
-        draws = rng.random((n, 3))
-        noise = rng.standard_normal((n, 2)) * cfg.pixel_noise
+        bx, by, bz = pos.tolist()
+        draws = rng.random((n, 3)).tolist()
+        noise = (rng.standard_normal((n, 2)) * cfg.pixel_noise).tolist()
         w, h, f = self.cameras[0].width, self.cameras[0].height, self.cameras[0].focal
+        outlier, lost = cfg.outlier_rate, cfg.outlier_rate + cfg.dropout_rate
         detections = []
         for k in range(n):
-            if draws[k, 0] < cfg.outlier_rate:
+            d0, d1, d2 = draws[k]
+            if d0 < outlier:
                 # a false blob (a reflection, a shirt): anywhere in the image, and it replaces the ball
-                detections.append(Measurement(k, float(draws[k, 1] * w), float(draws[k, 2] * h), time))
+                detections.append(Measurement(k, d1 * w, d2 * h, time))
                 continue
-            if draws[k, 0] < cfg.outlier_rate + cfg.dropout_rate:
+            if d0 < lost:
                 continue
-            x, y, z = pc[k]
+            r0x, r0y, r0z, r1x, r1y, r1z, r2x, r2y, r2z, cx, cy, cz = self._calib[k]
+            dx, dy, dz = bx - cx, by - cy, bz - cz
+            z = r2x * dx + r2y * dy + r2z * dz
             if z <= 0:
                 continue
-            u = f * x / z + 0.5 * w + noise[k, 0]
-            v = f * y / z + 0.5 * h + noise[k, 1]
+            u = f * (r0x * dx + r0y * dy + r0z * dz) / z + 0.5 * w + noise[k][0]
+            v = f * (r1x * dx + r1y * dy + r1z * dz) / z + 0.5 * h + noise[k][1]
             if not (0.0 <= u < w and 0.0 <= v < h):
                 continue
             if occluders is not None and occluders.blocked(self._origins[k], pos):
                 continue
-            detections.append(Measurement(k, float(u), float(v), time))
+            detections.append(Measurement(k, u, v, time))
         delay = cfg.latency + cfg.latency_jitter * float(rng.random())
         return Frame(time, time + delay, tuple(detections))
 
