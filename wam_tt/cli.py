@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from wam_tt import evaluation
+from wam_tt import evaluation, recording
 from wam_tt.config import ConfigError
 from wam_tt.world.launcher import BallStateError
 
@@ -18,6 +18,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 figures_app = typer.Typer(no_args_is_help=True, help="Regenerate the project's figures as PNG.")
 app.add_typer(figures_app, name="figures")
 evaluation.register(app)
+recording.register(app)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML configuration file.")]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a config key: key=value (repeatable).")]
@@ -43,6 +44,7 @@ def trial(
     ball_states: Annotated[Path | None, typer.Option(
         "--ball-states", help="Real-ball states (JSON) for --scenario replay; default: the shipped real serves.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the trial as one JSON object.")] = False,
+    rrd: Annotated[Path | None, typer.Option("--rrd", help="Also write the episode as a Rerun recording.")] = None,
 ) -> None:
     """Run one seeded trial and print its outcome."""
     from wam_tt import episode
@@ -56,9 +58,14 @@ def trial(
             if scenario != "replay":
                 raise ConfigError("--ball-states is only used with --scenario replay")
             states = load_ball_states(ball_states, cfg.table.height)
-        result, _ = episode.run_trial(cfg, scenario, seed, states)
+        result, ep = episode.run_trial(cfg, scenario, seed, states, keep_episode=rrd is not None)
     except (ConfigError, BallStateError) as exc:
         _fail(str(exc))
+    if rrd is not None:
+        try:
+            recording.record_episode(cfg, result, ep, rrd)
+        except OSError as exc:
+            _fail(f"cannot write '{rrd}': {exc}")
     data = result.to_json()
     if as_json:
         typer.echo(json.dumps(data))

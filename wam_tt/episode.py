@@ -80,7 +80,7 @@ def scenario_config(cfg: Config, scenario: str) -> Config:
 
 
 # a Config is frozen and hashable: trials of one configuration share one compiled scene and demonstration
-_scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
+scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
 
 
 @functools.lru_cache(maxsize=4)
@@ -116,7 +116,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
               keep_episode: bool = False) -> tuple[TrialResult, Episode | None]:
     wall0 = time.perf_counter()
     cfg = scenario_config(cfg, scenario)
-    scene = _scene_for(cfg)
+    scene = scene_for(cfg)
     world = World(cfg, scene)
     demo = _demonstration(cfg.strategy.demonstration)
     brain = Brain(cfg, demo, task="hanging" if scenario == "hanging" else "rally")

@@ -1,0 +1,242 @@
+"""Recordings read back without a viewer (rerun.chunk.RrdReader), and `wam-tt replay` on bad input."""
+
+import socket
+import urllib.request
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+import pytest
+import typer
+from rerun.chunk import RrdReader
+from scipy.spatial.transform import Rotation
+from typer.testing import CliRunner
+
+from wam_tt import recording
+from wam_tt.config import load
+from wam_tt.episode import run_trial
+from wam_tt.robot.model import RobotModel
+from wam_tt.world import scene as scene_mod
+
+JOINTS = [f"wam_j{i}" for i in range(1, 8)]
+LINKS = [f"wam_link{i}" for i in range(1, 8)] + ["racket"]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    cfg = load()
+    result, episode = run_trial(cfg, "launcher", 0, keep_episode=True)
+    path = recording.record_episode(cfg, result, episode, tmp_path_factory.mktemp("rrd") / "trial.rrd")
+    return cfg, result, episode, path
+
+
+@pytest.fixture(scope="module")
+def chunks(recorded):
+    return RrdReader(recorded[3]).stream().to_chunks()
+
+
+def temporal(chunks, entity: str) -> pa.Table:
+    """All rows of `entity` along sim_time, in time order (the store may split an entity into several chunks)."""
+    parts = [c.to_record_batch() for c in chunks if c.entity_path == f"/{entity}" and not c.is_static]
+    assert parts, f"no temporal data at {entity}"
+    table = pa.Table.from_batches(parts, schema=parts[0].schema) if len(parts) == 1 else pa.concat_tables(
+        [pa.Table.from_batches([p]) for p in parts], promote_options="permissive")
+    return table.sort_by(recording.TIMELINE)
+
+
+def sim_time(table: pa.Table) -> np.ndarray:
+    return table[recording.TIMELINE].cast(pa.int64()).to_numpy() * 1e-9
+
+
+def rows(table: pa.Table, component: str) -> list:
+    return table[component].to_pylist()
+
+
+def test_one_recording_of_wam_tt_with_a_blueprint(recorded):
+    reader = RrdReader(recorded[3])
+    (rec,) = reader.recordings()
+    assert rec.application_id == recording.APPLICATION_ID
+    assert len(reader.blueprints()) == 1
+
+
+def test_each_episode_gets_its_own_recording_id(recorded, tmp_path):
+    cfg, result, episode, path = recorded
+    again = recording.record_episode(cfg, result, episode, tmp_path / "again.rrd")
+    ids = {RrdReader(p).recordings()[0].recording_id for p in (path, again)}
+    assert len(ids) == 2
+    assert not list(tmp_path.glob(".*.tmp"))  # written beside the target, then renamed
+
+
+def test_the_entities_are_there(chunks):
+    paths = {c.entity_path.lstrip("/") for c in chunks}
+    expected = {recording.BALL_TRUE, recording.BALL_ESTIMATE, recording.BALL_PATH, recording.STAGES,
+                recording.JUDGE, "world/scene/table", "world/scene/net", "world/scene/floor",
+                *(f"world/cameras/cam{i}" for i in range(4)),
+                *(f"{recording.ROBOT}/{link}" for link in LINKS),
+                *(f"{root}/{j}" for root in (recording.POSITION, recording.VELOCITY, recording.TORQUE) for j in JOINTS)}
+    assert expected <= paths, expected - paths
+    # the link geoms, as primitives under their bodies
+    link_geoms = [c for c in chunks if c.entity_path.startswith(f"/{recording.ROBOT}/wam_link3/")]
+    assert any("Capsules3D:radii" in c.to_record_batch().schema.names for c in link_geoms)
+    cameras = [c for c in chunks if c.entity_path == "/world/cameras/cam0"]
+    assert any("Pinhole:image_from_camera" in c.to_record_batch().schema.names for c in cameras)
+
+
+def test_every_series_has_one_row_per_control_tick(recorded, chunks):
+    episode = recorded[2]
+    entities = [recording.BALL_TRUE, recording.BALL_ESTIMATE, *(f"{recording.ROBOT}/{link}" for link in LINKS),
+                *(f"{root}/{j}" for root in (recording.POSITION, recording.VELOCITY, recording.TORQUE) for j in JOINTS)]
+    for entity in entities:
+        table = temporal(chunks, entity)
+        assert table.num_rows == len(episode.time), entity
+        np.testing.assert_allclose(sim_time(table), episode.time, atol=1e-9, err_msg=entity)
+
+
+def test_the_logged_ball_path_is_the_episode_ball(recorded, chunks):
+    episode = recorded[2]
+    logged = np.array([r[0] for r in rows(temporal(chunks, recording.BALL_TRUE), "Points3D:positions")])
+    np.testing.assert_array_equal(logged, episode.ball_pos.astype(np.float32))
+
+
+def test_the_estimate_is_there_only_while_tracking(recorded, chunks):
+    episode = recorded[2]
+    logged = rows(temporal(chunks, recording.BALL_ESTIMATE), "Points3D:positions")
+    tracking = ~np.isnan(episode.estimate).any(axis=1)
+    assert [len(r) for r in logged] == tracking.astype(int).tolist()
+    assert 0 < tracking.sum() < len(tracking)
+    np.testing.assert_array_equal(np.array([r[0] for r in logged if r]),
+                                  episode.estimate[tracking].astype(np.float32))
+
+
+def test_joint_series_are_actual_desired_and_torque_with_limits(recorded, chunks):
+    cfg, _, episode, _ = recorded
+    limits = RobotModel.from_config(cfg.robot, cfg.racket).torque_limits
+    j = 3
+    q = np.array(rows(temporal(chunks, f"{recording.POSITION}/{JOINTS[j]}"), "Scalars:scalars"))
+    np.testing.assert_allclose(q, np.column_stack([episode.q[:, j], episode.q_des[:, j]]))
+    tau = np.array(rows(temporal(chunks, f"{recording.TORQUE}/{JOINTS[j]}"), "Scalars:scalars"))
+    np.testing.assert_allclose(tau[:, 0], episode.torque[:, j])
+    bounds = temporal(chunks, f"{recording.TORQUE}/{JOINTS[j]}/{recording.LIMITS}")
+    np.testing.assert_allclose(sim_time(bounds), episode.time[[0, -1]], atol=1e-9)
+    np.testing.assert_allclose(np.array(rows(bounds, "Scalars:scalars")), [[limits[j], -limits[j]]] * 2)
+
+
+def test_stages_and_judge_events_are_text_events(recorded, chunks):
+    result, episode = recorded[1], recorded[2]
+    stages = temporal(chunks, recording.STAGES)
+    assert [t[0].removeprefix("stage: ") for t in rows(stages, "TextLog:text")] == [n for _, n in episode.stages]
+    np.testing.assert_allclose(sim_time(stages), [t for t, _ in episode.stages], atol=1e-9)
+    judge = [t[0] for t in rows(temporal(chunks, recording.JUDGE), "TextLog:text")]
+    assert len(judge) == len(episode.verdict.events) + 1 and judge[-1] == f"outcome: {result.outcome}"
+
+
+def test_link_and_geom_poses_compose_to_mujocos_geom_pose(recorded, chunks):
+    """Body pose over time x static geom pose in the body = MuJoCo's geom pose: the quaternion order is right."""
+    cfg, _, episode, _ = recorded
+    scene = scene_mod.build(cfg)
+    data = mujoco.MjData(scene.model)
+    link = temporal(chunks, f"{recording.ROBOT}/racket")
+    (geom,) = [c.to_record_batch() for c in chunks if c.entity_path == f"/{recording.ROBOT}/racket/racket_handle"]
+    local_t = np.array(geom["Transform3D:translation"].to_pylist()[0][0])
+    local_q = Rotation.from_quat(geom["Transform3D:quaternion"].to_pylist()[0][0])
+    for k in (0, len(episode.time) // 2, len(episode.time) - 1):
+        data.qpos[scene.arm_qpos] = episode.q[k]
+        mujoco.mj_kinematics(scene.model, data)
+        body_t = np.array(link["Transform3D:translation"][k].as_py()[0])
+        body_q = Rotation.from_quat(link["Transform3D:quaternion"][k].as_py()[0])
+        handle = scene.model.geom("racket_handle").id
+        np.testing.assert_allclose(body_t + body_q.apply(local_t), data.geom_xpos[handle], atol=1e-5)
+        np.testing.assert_allclose((body_q * local_q).as_matrix(), data.geom_xmat[handle].reshape(3, 3), atol=1e-5)
+
+
+def test_camera_frusta_look_at_their_targets(recorded, chunks):
+    cfg = recorded[0]
+    for i, spec in enumerate(cfg.perception.cameras):
+        (pose,) = [c.to_record_batch() for c in chunks
+                   if c.entity_path == f"/world/cameras/cam{i}" and "Transform3D:mat3x3" in c.to_record_batch().schema.names]
+        position = np.array(pose["Transform3D:translation"].to_pylist()[0][0])
+        # Rerun stores a 3x3 matrix column-major
+        world_from_camera = np.array(pose["Transform3D:mat3x3"].to_pylist()[0][0]).reshape(3, 3).T
+        forward = world_from_camera @ [0.0, 0.0, 1.0]  # the pinhole's +z (RDF camera axes)
+        target = np.array(spec[3:]) - np.array(spec[:3])
+        np.testing.assert_allclose(position, spec[:3], atol=1e-6)
+        np.testing.assert_allclose(forward, target / np.linalg.norm(target), atol=1e-6)
+
+
+def test_the_racket_moves(chunks):
+    translations = np.array([r[0] for r in rows(temporal(chunks, f"{recording.ROBOT}/racket"),
+                                                  "Transform3D:translation")])
+    assert np.ptp(translations, axis=0).max() > 0.2  # the swing: tens of centimetres
+
+
+# ------------------------------------------------------------------------------------------------ replay
+
+def replay_app() -> typer.Typer:
+    app = typer.Typer()
+    recording.register(app)
+
+    @app.callback()
+    def _root() -> None:
+        """A group, so that `replay` stays a subcommand as in `wam-tt`."""
+
+    return app
+
+
+@pytest.fixture(params=["missing", "garbage", "truncated", "empty", "directory"])
+def bad_rrd(request, recorded, tmp_path):
+    path = tmp_path / "bad.rrd"
+    if request.param == "garbage":
+        path.write_bytes(b"this is not a recording")
+    elif request.param == "truncated":
+        path.write_bytes(recorded[3].read_bytes()[:5000])
+    elif request.param == "empty":
+        path.write_bytes(b"")
+    elif request.param == "directory":
+        path.mkdir()
+    return path
+
+
+def test_replay_of_a_bad_file_is_one_line_and_exit_2(bad_rrd):
+    result = CliRunner().invoke(replay_app(), ["replay", str(bad_rrd)])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(bad_rrd) in lines[0], lines
+    with pytest.raises(recording.RecordingError):
+        recording.check_recording(bad_rrd)
+
+
+def test_a_good_recording_passes_the_check(recorded):
+    recording.check_recording(recorded[3])
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_web_replay_serves_the_viewer_on_localhost(recorded):
+    viewer = recording.serve_web(recorded[3], free_port(), free_port())
+    try:
+        assert viewer.url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(viewer.url, timeout=10) as response:
+            assert response.status == 200
+    finally:
+        viewer.stop()
+    assert viewer.process.poll() is not None
+    # the viewer binary (a child of `python -m rerun`) is gone too: nothing answers on the port any more
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", int(viewer.url.split(":")[2].split("/")[0])),
+                                                         timeout=1):
+        pass
+
+
+def test_web_replay_on_a_taken_port_says_so(recorded):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = CliRunner().invoke(replay_app(), ["replay", str(recorded[3]), "--web", "--web-port", str(port),
+                                                   "--grpc-port", str(free_port())])
+    assert result.exit_code == 1
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and f"port {port}" in lines[0], lines

@@ -1,0 +1,477 @@
+"""Episodes as Rerun recordings (`.rrd`), and `wam-tt replay` to watch them (docs/recording.md).
+
+`record_episode` turns one finished `Episode` into one `.rrd` file: one `RecordingStream` per episode, with a
+fresh recording id, so that several recordings opened together stay apart in the viewer. Everything is logged
+after the episode has ended, in columns (`send_columns`, one call per entity), because row-by-row logging of a
+500 Hz episode would cost more than the trial itself.
+
+The recorder reads ground truth freely (it is the world side, like the judge): link poses are recomputed from the
+measured joint positions with `mj_kinematics` on a fresh `MjData` of the trial's compiled scene.
+
+`rerun` is imported inside the functions only: importing it takes about half a second, which every other
+`wam-tt` command should not pay.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import mujoco
+import numpy as np
+import typer
+
+from wam_tt import episode as episode_mod
+from wam_tt.perception.cameras import cameras_from_config
+from wam_tt.robot.model import RobotModel
+
+if TYPE_CHECKING:
+    import rerun as rr
+
+    from wam_tt.config import Config, RacketConfig, RobotConfig
+    from wam_tt.episode import Episode, TrialResult
+    from wam_tt.world.scene import Scene
+
+APPLICATION_ID = "wam_tt"
+TIMELINE = "sim_time"
+
+# entity paths (docs/recording.md lists them with what each holds)
+WORLD = "world"
+SCENE = "world/scene"            # static bodies: floor, table, net, launcher (and their geoms)
+ROBOT = "world/robot"            # one entity per robot body; moving links carry a pose per control tick
+CAMERAS = "world/cameras"
+BALL_TRUE = "world/ball/true"
+BALL_PATH = "world/ball/true_path"
+BALL_ESTIMATE = "world/ball/estimate"
+BALL_EVENTS = "world/ball/events"
+STAGES = "events/stages"
+JUDGE = "events/judge"
+PLOTS = "plots"
+POSITION, VELOCITY, TORQUE = f"{PLOTS}/position", f"{PLOTS}/velocity", f"{PLOTS}/torque"
+
+#: MuJoCo geom groups drawn: 0-2 are the visual geoms; 3 holds the collision proxies, which duplicate them
+VISUAL_GROUPS = 3
+PLANE_HALF_SIZE = 5.0  # [m] for a MuJoCo plane of size 0 (infinite)
+
+ACTUAL_RGB, DESIRED_RGB, LIMIT_RGB = (31, 119, 180), (255, 127, 14), (150, 150, 150)
+TRUE_BALL_RGB, ESTIMATE_RGB, EVENT_RGB = (255, 140, 0), (0, 200, 255), (255, 40, 40)
+
+
+class RecordingError(Exception):
+    """A recording cannot be read, in one line; the command line exits with status 2 (bad input)."""
+
+
+class ViewerError(Exception):
+    """The viewer could not start (no display, port taken), in one line; the command line exits with status 1."""
+
+
+# --------------------------------------------------------------------------------------------- recording
+
+def record_episode(cfg: Config, result: TrialResult, episode: Episode, path: str | Path) -> Path:
+    """Write `episode` (a trial of `cfg` that gave `result`) to the Rerun file `path`; returns the path.
+
+    The file is written beside its final name and renamed when complete, so that a reader (or a crash) never
+    sees half a recording under `path`.
+    """
+    import rerun as rr
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    cfg = episode_mod.scenario_config(cfg, result.scenario)
+    try:
+        # the context manager flushes and closes the file sink on exit
+        with rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4()) as rec:
+            rec.save(tmp, default_blueprint=default_blueprint())
+            rec.send_recording_name(f"{result.scenario} seed {result.seed}: {result.outcome}")
+            _log_episode(rec, cfg, result, episode)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _log_episode(rec: rr.RecordingStream, cfg: Config, result: TrialResult, ep: Episode) -> None:
+    import rerun as rr
+
+    static = _static_scene(cfg)
+    for entity, archetypes in static.logs:
+        rec.log(entity, *archetypes, static=True)
+    times = rr.TimeColumn(TIMELINE, duration=ep.time)
+    _log_link_poses(rec, static, ep.q, times)
+    _log_ball(rec, cfg, ep, times)
+    _log_events(rec, result, ep)
+    _log_joint_series(rec, static, ep, times)
+
+
+@dataclass
+class _StaticScene:
+    """What every recording of one configuration shares, built once: Rerun's archetype constructors are slow."""
+
+    scene: Scene
+    logs: list[tuple[str, tuple]]   # static (entity, archetypes): geoms, fixed bodies, cameras, plot styles
+    moving: list[int]               # bodies that move with the arm
+    moving_entities: list[str]
+    torque_limits: np.ndarray
+
+
+@functools.lru_cache(maxsize=4)
+def _static_scene(cfg: Config) -> _StaticScene:
+    import rerun as rr
+
+    # the episode's own scene (hanging adds the string): the trial's cached compile, not a second one
+    scene = episode_mod.scene_for(cfg)
+    model = scene.model
+    robot_root = model.body_rootid[model.jnt_bodyid[scene.arm_joint_ids[0]]]
+    ball_root = model.body_rootid[scene.ball_body]
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    logs: list[tuple[str, tuple]] = [(WORLD, (rr.ViewCoordinates.RIGHT_HAND_Z_UP,))]
+    moving, moving_entities = [], []
+    for b in range(model.nbody):
+        if model.body_rootid[b] == ball_root:
+            continue  # the ball is logged as a point, from the true trajectory
+        entity = _body_entity(model, b, robot_root)
+        if model.body_weldid[b] != 0:
+            moving.append(b)
+            moving_entities.append(entity)
+        elif b != 0:
+            # welded to the world: its pose does not depend on q
+            logs.append((entity, (rr.Transform3D(translation=data.xpos[b], quaternion=_xyzw(data.xquat[b])),)))
+        for g in range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]):
+            shape = _geom_shape(model, g) if model.geom_group[g] < VISUAL_GROUPS else None
+            if shape is not None:
+                pose = rr.Transform3D(translation=model.geom_pos[g], quaternion=_xyzw(model.geom_quat[g]))
+                logs.append((f"{entity}/{model.geom(g).name or f'geom_{g}'}", (pose, shape)))
+    logs += _camera_logs(cfg)
+    logs += _series_styles(scene.joint_names)
+    return _StaticScene(scene, logs, moving, moving_entities, _torque_limits(cfg.robot, cfg.racket))
+
+
+def _body_entity(model: mujoco.MjModel, body: int, robot_root: int) -> str:
+    if body == 0:
+        return SCENE
+    root = ROBOT if model.body_rootid[body] == robot_root else SCENE
+    return f"{root}/{model.body(body).name or f'body_{body}'}"
+
+
+def _log_link_poses(rec: rr.RecordingStream, static: _StaticScene, q: np.ndarray, times) -> None:
+    """The moving bodies' world poses at every control tick, from the measured joint positions."""
+    import rerun as rr
+
+    model, adr = static.scene.model, static.scene.arm_qpos
+    # a slice writes faster than an index array, and copying the whole pose arrays beats picking rows per tick
+    contiguous = np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
+    arm = slice(int(adr[0]), int(adr[0]) + len(adr)) if contiguous else adr
+    data = mujoco.MjData(model)
+    qpos, xpos, xquat = data.qpos, data.xpos, data.xquat
+    all_pos = np.empty((len(q), model.nbody, 3))
+    all_quat = np.empty((len(q), model.nbody, 4))
+    for i, qi in enumerate(q):
+        qpos[arm] = qi
+        mujoco.mj_kinematics(model, data)
+        all_pos[i] = xpos
+        all_quat[i] = xquat
+    translations, quaternions = all_pos[:, static.moving], _xyzw(all_quat[:, static.moving])
+    for k, entity in enumerate(static.moving_entities):
+        rec.send_columns(entity, indexes=[times], columns=rr.Transform3D.columns(
+            translation=translations[:, k], quaternion=quaternions[:, k]))
+
+
+def _geom_shape(model: mujoco.MjModel, g: int):
+    """One MuJoCo geom as the matching Rerun primitive, centred in its own frame; None for a kind not drawn."""
+    import rerun as rr
+
+    kind, size = model.geom_type[g], model.geom_size[g]
+    rgba = model.geom_rgba[g] if model.geom_matid[g] < 0 else model.mat_rgba[model.geom_matid[g]]
+    colour = (np.clip(rgba, 0.0, 1.0) * 255).astype(np.uint8)
+    solid = rr.components.FillMode.Solid
+    geom_t = mujoco.mjtGeom
+    if kind == geom_t.mjGEOM_PLANE:
+        half = [size[0] or PLANE_HALF_SIZE, size[1] or PLANE_HALF_SIZE, 0.0]
+        return rr.Boxes3D(half_sizes=[half], colors=[colour], fill_mode=solid)
+    if kind == geom_t.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=[colour], fill_mode=solid)
+    if kind == geom_t.mjGEOM_SPHERE:
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[colour], fill_mode=solid)
+    if kind == geom_t.mjGEOM_ELLIPSOID:
+        return rr.Ellipsoids3D(half_sizes=[size], colors=[colour], fill_mode=solid)
+    if kind == geom_t.mjGEOM_CAPSULE:
+        # MuJoCo's capsule is centred on its frame; Rerun's starts at the origin and runs along +z
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0.0, 0.0, -size[1]]],
+                             colors=[colour], fill_mode=solid)
+    if kind == geom_t.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[colour], fill_mode=solid)
+    if kind == geom_t.mjGEOM_MESH:
+        mesh = model.geom_dataid[g]
+        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+        return rr.Mesh3D(vertex_positions=model.mesh_vert[v0:v0 + nv], triangle_indices=model.mesh_face[f0:f0 + nf],
+                         albedo_factor=colour)
+    return None  # height fields and SDFs: none in this scene
+
+
+def _xyzw(wxyz: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternions are (w, x, y, z); Rerun's are (x, y, z, w)."""
+    return np.roll(wxyz, -1, axis=-1)
+
+
+def _camera_logs(cfg: Config) -> list[tuple[str, tuple]]:
+    """The calibrated rig as frusta: pose (camera axes right, down, forward, as OpenCV) and intrinsics."""
+    import rerun as rr
+
+    logs = []
+    for cam in cameras_from_config(cfg.perception):
+        # `rotation` rows are the camera axes in world, so its transpose maps camera to world coordinates
+        logs.append((f"{CAMERAS}/cam{cam.index}", (
+            rr.Transform3D(translation=cam.position, mat3x3=cam.rotation.T),
+            rr.Pinhole(focal_length=cam.focal, width=cam.width, height=cam.height, camera_xyz=rr.ViewCoordinates.RDF,
+                       image_plane_distance=0.3))))
+    return logs
+
+
+def _log_ball(rec: rr.RecordingStream, cfg: Config, ep: Episode, times) -> None:
+    import rerun as rr
+
+    radius = cfg.ball.radius
+    rec.log(BALL_TRUE, rr.Points3D.from_fields(radii=[radius], colors=[TRUE_BALL_RGB]), static=True)
+    rec.send_columns(BALL_TRUE, indexes=[times], columns=rr.Points3D.columns(positions=ep.ball_pos))
+    rec.log(BALL_PATH, rr.LineStrips3D([ep.ball_pos], colors=[TRUE_BALL_RGB], radii=[0.002]), static=True)
+    # one row per tick; a tick without a filter estimate holds an empty batch, so the point disappears
+    tracking = ~np.isnan(ep.estimate).any(axis=1)
+    rec.log(BALL_ESTIMATE, rr.Points3D.from_fields(radii=[0.8 * radius], colors=[ESTIMATE_RGB]), static=True)
+    rec.send_columns(BALL_ESTIMATE, indexes=[times], columns=rr.Points3D.columns(
+        positions=ep.estimate[tracking]).partition(tracking.astype(np.int32)))
+
+
+def _log_events(rec: rr.RecordingStream, result: TrialResult, ep: Episode) -> None:
+    """The supervisor's stages and the judge's events (bounces, racket contact) as text, the events also in 3D."""
+    import rerun as rr
+
+    if ep.stages:
+        starts, names = zip(*ep.stages, strict=True)
+        rec.send_columns(STAGES, indexes=[rr.TimeColumn(TIMELINE, duration=starts)],
+                         columns=rr.TextLog.columns(text=[f"stage: {n}" for n in names], level=["INFO"] * len(names)))
+    events = list(ep.verdict.events)
+    texts = [f"{e.kind} at ({e.pos[0]:.3f}, {e.pos[1]:.3f}, {e.pos[2]:.3f}) m" for e in events]
+    texts.append(f"outcome: {result.outcome}")
+    # the judge decides on a physics step, which may fall after the last control tick
+    end = max([float(ep.time[-1]) if len(ep.time) else 0.0, *(e.time for e in events)])
+    rec.send_columns(JUDGE, indexes=[rr.TimeColumn(TIMELINE, duration=[e.time for e in events] + [end])],
+                     columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(events) + ["WARN"]))
+    if events:
+        rec.log(BALL_EVENTS, rr.Points3D.from_fields(radii=[0.015], colors=[EVENT_RGB]), static=True)
+        rec.send_columns(BALL_EVENTS, indexes=[rr.TimeColumn(TIMELINE, duration=[e.time for e in events])],
+                         columns=rr.Points3D.columns(positions=[e.pos for e in events], labels=[e.kind for e in events]))
+
+
+@functools.lru_cache(maxsize=4)
+def _torque_limits(robot: RobotConfig, racket: RacketConfig) -> np.ndarray:
+    return RobotModel.from_config(robot, racket).torque_limits
+
+
+#: the joint plots: (entity root, series names, colours)
+_SERIES = ((POSITION, ("actual", "desired"), (ACTUAL_RGB, DESIRED_RGB)),
+           (VELOCITY, ("actual", "desired"), (ACTUAL_RGB, DESIRED_RGB)),
+           (TORQUE, ("commanded",), (ACTUAL_RGB,)))
+LIMITS = "limits"  # child of each torque entity
+
+
+def _series_styles(joints: list[str]) -> list[tuple[str, tuple]]:
+    import rerun as rr
+
+    styles = [(f"{root}/{joint}", (rr.SeriesLines(names=names, colors=colours),))
+              for root, names, colours in _SERIES for joint in joints]
+    styles += [(f"{TORQUE}/{joint}/{LIMITS}", (rr.SeriesLines(names=("+limit", "-limit"), colors=(LIMIT_RGB,) * 2),))
+               for joint in joints]
+    return styles
+
+
+def _log_joint_series(rec: rr.RecordingStream, static: _StaticScene, ep: Episode, times) -> None:
+    """Per joint: actual vs desired position and velocity, commanded torque between its limits."""
+    import rerun as rr
+
+    values = {POSITION: lambda j: (ep.q[:, j], ep.q_des[:, j]),
+              VELOCITY: lambda j: (ep.qd[:, j], ep.qd_des[:, j]),
+              TORQUE: lambda j: (ep.torque[:, j],)}
+    for root, _, _ in _SERIES:
+        for j, joint in enumerate(static.scene.joint_names):
+            # a (T, k) array is k series: one row of k scalars per tick
+            rec.send_columns(f"{root}/{joint}", indexes=[times],
+                             columns=rr.Scalars.columns(scalars=np.column_stack(values[root](j))))
+    if len(ep.time):
+        # a limit is constant: two rows, at the first and the last tick, draw its line
+        ends = rr.TimeColumn(TIMELINE, duration=ep.time[[0, -1]])
+        for j, joint in enumerate(static.scene.joint_names):
+            limit = static.torque_limits[j]
+            rec.send_columns(f"{TORQUE}/{joint}/{LIMITS}", indexes=[ends],
+                             columns=rr.Scalars.columns(scalars=np.array([[limit, -limit]] * 2)))
+
+
+def default_blueprint():
+    """The 3D scene with the event log under it, and the joint plots beside it."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(origin=WORLD, name="scene"),
+                         rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
+            rrb.Vertical(rrb.TimeSeriesView(origin=POSITION, name="joint positions [rad]"),
+                         rrb.TimeSeriesView(origin=VELOCITY, name="joint velocities [rad/s]"),
+                         rrb.TimeSeriesView(origin=TORQUE, name="joint torques [Nm]")),
+            column_shares=[3, 2]),
+        collapse_panels=True)
+
+
+# ------------------------------------------------------------------------------------------------ replay
+
+def check_recording(path: Path) -> None:
+    """Raise `RecordingError` unless `path` is a readable `.rrd` holding at least one recording."""
+    from rerun.chunk import RrdReader
+
+    if not path.is_file():
+        raise RecordingError(f"no such recording: '{path}'")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a file without footer warns before it fails or scans
+            recordings = RrdReader(path).recordings()
+    except (RuntimeError, ValueError, OSError) as exc:
+        raise RecordingError(f"'{path}' is not a readable Rerun recording ({_first_line(exc)})") from None
+    if not recordings:
+        raise RecordingError(f"'{path}' holds no recording")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _rerun_command(*args: str) -> list[str]:
+    # the viewer binary shipped with rerun-sdk, whatever is on PATH
+    return [sys.executable, "-m", "rerun", *args]
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def _wait_for_port(port: int, process: subprocess.Popen, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), timeout=0.2):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@dataclass
+class WebViewer:
+    """A running Rerun web viewer (HTTP) with its data server (gRPC), both on 127.0.0.1."""
+
+    process: subprocess.Popen
+    url: str
+
+    def wait(self) -> int:
+        return self.process.wait()
+
+    def stop(self) -> None:
+        """End the server and wait until it is gone."""
+        # `python -m rerun` runs the viewer binary as a child: signal the whole process group, not only the
+        # wrapper, and wait until no member is left (the group id is the wrapper's pid: its own session)
+        group, start = self.process.pid, time.monotonic()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(group, signal.SIGTERM)
+            while time.monotonic() - start < 10.0:  # bounded: an unreaped zombie would keep the group alive
+                self.process.poll()  # reap the wrapper, or the group never empties
+                os.killpg(group, signal.SIGKILL if time.monotonic() - start > 5.0 else 0)
+                time.sleep(0.02)
+        self.process.wait()
+
+
+def serve_web(path: Path, web_port: int, grpc_port: int) -> WebViewer:
+    """Start Rerun's web viewer for `path`, every socket bound to 127.0.0.1; returns once it answers."""
+    for port in (web_port, grpc_port):
+        # else another server on the port would answer, and we would print its URL
+        if not _port_free(port):
+            raise ViewerError(f"port {port} on 127.0.0.1 is in use (choose others with --web-port/--grpc-port)")
+    # the server's log goes to an unlinked file, not a pipe: a long-lived server would block once a pipe is full;
+    # the child keeps its own descriptor after ours is closed
+    with tempfile.TemporaryFile(mode="w+") as log:
+        process = subprocess.Popen(
+            _rerun_command("--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
+                           "--port", str(grpc_port), str(path)),
+            stdout=log, stderr=log, start_new_session=True)
+        # the viewer finds the data through the gRPC proxy named in the URL
+        viewer = WebViewer(process, f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}"
+                                    "%2Fproxy")
+        if not _wait_for_port(web_port, process, timeout=20.0):
+            viewer.stop()
+            raise ViewerError(f"the Rerun web viewer did not start ({_last_line(log)})")
+    return viewer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `replay` command to the `wam-tt` app."""
+
+    @app.command("replay")
+    def replay_command(
+        file: Annotated[Path, typer.Argument(help="A recording written by `trial --rrd` or `eval --rrd-first`.")],
+        web: Annotated[bool, typer.Option(
+            "--web", help="Serve the web viewer on 127.0.0.1 and print its URL (headless machines).")] = False,
+        web_port: Annotated[int, typer.Option("--web-port", help="HTTP port of the web viewer.")] = 9090,
+        grpc_port: Annotated[int, typer.Option("--grpc-port", help="Port of the viewer's data server.")] = 9876,
+    ) -> None:
+        """Open a recorded episode in the Rerun viewer (native, or --web in a browser)."""
+        try:
+            check_recording(file)
+            if not web:
+                _spawn_viewer(file)
+                return  # the native viewer lives on in its own process
+            viewer = serve_web(file, web_port, grpc_port)
+        except (RecordingError, ViewerError) as exc:
+            typer.echo(f"wam-tt: error: {exc}", err=True)
+            raise typer.Exit(2 if isinstance(exc, RecordingError) else 1) from None
+        typer.echo(viewer.url)
+        typer.echo("serving until Ctrl-C", err=True)
+        try:
+            viewer.wait()
+        except KeyboardInterrupt:
+            pass  # Ctrl-C is how one stops serving: not an error
+        finally:
+            # in its own session the server gets no Ctrl-C from the terminal: stop it here
+            viewer.stop()
+
+
+def _spawn_viewer(path: Path) -> subprocess.Popen:
+    """The native viewer in its own process; it fails at once without a display, so wait a moment to tell."""
+    with tempfile.TemporaryFile(mode="w+") as log:
+        process = subprocess.Popen(_rerun_command(str(path)), stdout=log, stderr=log, start_new_session=True)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            process.wait(timeout=2.0)
+        if process.returncode is not None and process.returncode != 0:
+            raise ViewerError(f"the Rerun viewer could not start ({_last_line(log)}); without a display, "
+                              "use --web")
+    return process
+
+
+def _last_line(log) -> str:
+    log.seek(0)
+    lines = [s.strip() for s in log.read().splitlines() if s.strip()]
+    return lines[-1] if lines else "no output"
