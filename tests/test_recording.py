@@ -1,6 +1,9 @@
 """Recordings read back without a viewer (rerun.chunk.RrdReader), and `wam-tt replay` on bad input."""
 
+import json
 import socket
+import subprocess
+import sys
 import urllib.request
 
 import mujoco
@@ -240,3 +243,21 @@ def test_web_replay_on_a_taken_port_says_so(recorded):
     assert result.exit_code == 1
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and f"port {port}" in lines[0], lines
+
+
+def test_eval_records_the_first_trials_without_changing_them(tmp_path):
+
+    def run(out, *extra):
+        cmd = [sys.executable, "-m", "wam_tt.cli", "eval", "--trials", "2", "--workers", "1", "--out", str(out),
+               "--set", "trial.duration=0.4", *extra]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+        assert done.returncode == 0, done.stderr
+        return [{k: v for k, v in json.loads(line).items() if k != "wall_s"}
+                for line in (out / "trials.jsonl").read_text().splitlines()]
+
+    recorded = run(tmp_path / "a", "--rrd-first", "1")
+    plain = run(tmp_path / "b")
+    assert recorded == plain
+    files = sorted((tmp_path / "a" / "rrd").iterdir())
+    assert [f.name for f in files] == ["trial_00000.rrd"]
+    recording.check_recording(files[0])   # a valid recording (raises otherwise)

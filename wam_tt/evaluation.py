@@ -38,6 +38,7 @@ from wam_tt.world.launcher import BallState, BallStateError, load_ball_states
 OUTCOMES = ("returned", "hit", "missed", "net", "out", "sim_error")
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 TRIALS_FILE, SUMMARY_FILE, CONFIG_FILE = "trials.jsonl", "summary.json", "config.toml"
+RRD_DIR = "rrd"
 LANDING_FILE, OUTCOMES_FILE = "landing.png", "outcomes.png"
 _HEADER_PREFIX = "#@ "  # run header lines in config.toml: TOML comments, so the file still loads as --config
 
@@ -186,10 +187,17 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, index: int, seed: int) -> dict:
-    """One trial as its trials.jsonl record. A crash inside a trial is recorded as `sim_error`, not fatal."""
+def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, index: int, seed: int,
+            rrd: str | None = None) -> dict:
+    """One trial as its trials.jsonl record, recorded to the Rerun file `rrd` if given (in the worker, so the
+    episode never crosses processes). A crash inside a trial is recorded as `sim_error`, not fatal."""
     try:
-        result, _ = episode.run_trial(cfg, scenario, seed, list(states) if states else None)
+        result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
+                                       keep_episode=rrd is not None)
+        if rrd is not None:
+            from wam_tt import recording  # rerun is imported only where a trial is recorded
+
+            recording.record_episode(cfg, result, ep, Path(rrd))
         record = {"index": index, **result.to_json()}
     except (ConfigError, BallStateError):
         raise  # bad input, the same for every trial: stop the run
@@ -204,7 +212,7 @@ def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, in
 
 def run_chunk(cfg: Config, scenario: str, states: tuple[BallState, ...] | None,
               items: list[tuple[int, int]]) -> list[dict]:
-    return [run_one(cfg, scenario, states, i, s) for i, s in items]
+    return [run_one(cfg, scenario, states, *item) for item in items]
 
 
 def _chunks(items: list[tuple[int, int]], size: int) -> list[list[tuple[int, int]]]:
@@ -262,8 +270,8 @@ class LocalBackend:
 
     def run(self, spec: RunSpec, items: list[tuple[int, int]]) -> Iterator[list[dict]]:
         if self.inline:
-            for i, s in items:
-                yield [run_one(spec.cfg, spec.scenario, spec.ball_states, i, s)]
+            for item in items:
+                yield [run_one(spec.cfg, spec.scenario, spec.ball_states, *item)]
             return
         size = chunk_size(len(items), self.workers)
         pool = _mp_context().Pool(self.workers, initializer=_pool_init,
@@ -563,10 +571,11 @@ def prepare_output(out: Path, spec: RunSpec, resume: bool) -> tuple[list[dict], 
 
 
 def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resume: bool = False,
-             on_result: Callable[[int, list[dict]], None] | None = None) -> Outcome:
+             on_result: Callable[[int, list[dict]], None] | None = None, rrd_first: int = 0) -> Outcome:
     """Run the trials of `spec` not yet in `out` and write the run's files; KeyboardInterrupt stops it cleanly.
 
-    `on_result(done, records)` is called after every batch of results (the progress bar).
+    `on_result(done, records)` is called after every batch of results (the progress bar). The first
+    `rrd_first` trials are also recorded, as `out/rrd/trial_<index>.rrd` (recording changes no result).
     """
     t0 = time.perf_counter()
     records, valid = prepare_output(out, spec, resume)
@@ -580,6 +589,9 @@ def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resum
             raise EvalError(f"cannot write to '{out}': {exc.strerror}") from None
         done = {r["index"] for r in records}
         todo = spec.items(i for i in range(spec.trials) if i not in done)
+        if rrd_first > 0:
+            (out / RRD_DIR).mkdir(exist_ok=True)
+            todo = [(i, s, str(out / RRD_DIR / f"trial_{i:05d}.rrd") if i < rrd_first else None) for i, s in todo]
         resumed_from, interrupted, ran = len(records), False, 0
         finished = list(records)  # every record so far, written or waiting, for the running rates
         waiting: dict[int, dict] = {}
@@ -661,6 +673,8 @@ def register(app: typer.Typer) -> None:
             "--set", help="Override a config key: key=value (repeatable).")] = None,
         ball_states: Annotated[Path | None, typer.Option(
             "--ball-states", help="Real-ball states (JSON) for --scenario replay.")] = None,
+        rrd_first: Annotated[int, typer.Option(
+            "--rrd-first", min=0, help="Also record the first K trials as DIR/rrd/trial_<index>.rrd.")] = 0,
     ) -> None:
         """Run N seeded trials (in parallel) and write trials.jsonl, summary.json, config.toml and figures."""
         from rich.console import Console
@@ -686,7 +700,7 @@ def register(app: typer.Typer) -> None:
         # a polite kill (SIGTERM) stops like Ctrl-C: the files are finished, not just left whole
         signal.signal(signal.SIGTERM, signal.default_int_handler)
         try:
-            result = evaluate(spec, out, engine, resume=resume, on_result=on_result)
+            result = evaluate(spec, out, engine, resume=resume, on_result=on_result, rrd_first=rrd_first)
         except EvalError as exc:
             progress.stop()
             _fail(str(exc))
