@@ -42,6 +42,7 @@ class SupervisorParams:
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
     goal_filter_time: float = 0.04     # time constant of the goal filter on re-targeting [s]
     max_start_speed: float = 4.0       # fastest joint speed the swing back may hand over to the strike [rad/s]
+    min_swing_back_time: float = 0.15  # with less time than this before the strike, strike without one [s]
     min_reaim_time: float = 0.15       # the swing back is re-aimed at a new plan only this long before its end [s]
     n_weights: int = 30
 
@@ -115,6 +116,10 @@ class Supervisor:
                 return self.rest, zero, zero
             self._adopt(plan, t)
             start_strike = plan.time - p.strike_time
+            if start_strike - t < p.min_swing_back_time:
+                # no time to swing back (a fast serve): strike at once from where the arm is, over the time left
+                self._start_strike(t, self.rest, zero)
+                return self.rest, zero, zero
             # the swing back ends when the strike begins: no pause in between, and time to re-aim
             self._to("swing_back", t, self.rest, zero, zero, self._back_state(plan),
                      max(start_strike - t, 0.05))
