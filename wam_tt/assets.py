@@ -49,10 +49,8 @@ def add_racket(wrist_body: mujoco.MjsBody, racket: RacketConfig) -> mujoco.MjsBo
     body = wrist_body.add_body(name=RACKET_BODY, pos=[0, 0, racket.offset],
                                quat=[math.cos(half_roll), math.sin(half_roll), 0, 0])
     half_t = racket.thickness / 2
-    blade = body.add_geom(name=RACKET_GEOM, type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                          size=[racket.radius, half_t, 0], mass=racket.blade_mass,
-                          rgba=[0.75, 0.1, 0.1, 1], contype=0, conaffinity=0, group=1)
-    del blade
+    body.add_geom(name=RACKET_GEOM, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[racket.radius, half_t, 0],
+                  mass=racket.blade_mass, rgba=[0.75, 0.1, 0.1, 1], contype=0, conaffinity=0, group=1)
     # the black backhand rubber, visual only
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[racket.radius * 0.999, half_t * 0.5, 0],
                   pos=[0, 0, -half_t * 0.5], rgba=[0.05, 0.05, 0.05, 1], contype=0, conaffinity=0,

@@ -142,7 +142,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
             t = world.time
             q, qd = world.encoders()
             tau = brain.tick(t, q, qd, frames_in_flight.pop_ready(t), keep_log=keep_episode)
-            metrics.joints(q, qd, brain, world.model)
+            metrics.joints(q, qd, brain)
             if keep_episode:
                 log_q.append(q)
                 log_qd.append(qd)
@@ -205,7 +205,7 @@ class _HitMetrics:
         self.limit_violation = 0.0
         self._vel = np.zeros(6)
 
-    def joints(self, q, qd, brain: Brain, model) -> None:
+    def joints(self, q, qd, brain: Brain) -> None:
         self.peak_qd = max(self.peak_qd, float(np.max(np.abs(qd))))
         r = brain.robot
         self.limit_violation = max(self.limit_violation, float(np.max(np.maximum(r.q_min - q, q - r.q_max))))

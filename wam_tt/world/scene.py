@@ -146,22 +146,22 @@ def place_string(model: mujoco.MjModel, anchor: np.ndarray, length: float) -> No
     model.tendon_range[model.tendon(STRING).id] = (0.0, length)
 
 
-def _add_pair(spec: mujoco.MjSpec, geom: str, other: str, cor: float, friction: float, cfg: Config) -> None:
+def _add_ball_pair(spec: mujoco.MjSpec, other: str, cor: float, friction: float, cfg: Config) -> None:
+    """A contact of the ball with `other` by the one-step restitution recipe (condim 1 when frictionless)."""
     h = cfg.physics.timestep
     spec.add_pair(geomname1=BALL, geomname2=other, condim=3 if friction > 0 else 1,
                   friction=[friction, friction, 0.0, 0.0, 0.0],
                   solref=list(one_step_solref(cor, h, cfg.physics.contact_stiffness)),
                   solimp=list(FLAT_SOLIMP), solreffriction=[0.0, -1.0 / h])
-    del geom
 
 
 def _add_contacts(spec: mujoco.MjSpec, cfg: Config, arm_collision_geoms: list[str]) -> None:
-    _add_pair(spec, BALL, TABLE, cfg.table.cor, cfg.table.friction, cfg)
-    _add_pair(spec, BALL, RACKET, cfg.racket.cor, cfg.racket.friction, cfg)
-    _add_pair(spec, BALL, NET, NET_COR, NET_FRICTION, cfg)
-    _add_pair(spec, BALL, FLOOR, FLOOR_COR, FLOOR_FRICTION, cfg)
+    _add_ball_pair(spec, TABLE, cfg.table.cor, cfg.table.friction, cfg)
+    _add_ball_pair(spec, RACKET, cfg.racket.cor, cfg.racket.friction, cfg)
+    _add_ball_pair(spec, NET, NET_COR, NET_FRICTION, cfg)
+    _add_ball_pair(spec, FLOOR, FLOOR_COR, FLOOR_FRICTION, cfg)
     for name in arm_collision_geoms:
-        _add_pair(spec, BALL, name, ARM_COR, ARM_FRICTION, cfg)
+        _add_ball_pair(spec, name, ARM_COR, ARM_FRICTION, cfg)
     # the racket and arm may strike the table or net; ordinary soft contacts are enough there
     for name in [RACKET, *arm_collision_geoms]:
         for other in (TABLE, NET):
