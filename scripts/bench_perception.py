@@ -23,11 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from wam_tt import config as config_mod
-from wam_tt.perception import CameraRig, Frame, Occluders, Tracker, Triangulator, cameras_from_config
+from wam_tt.perception import CameraRig, Frame, Tracker, Triangulator, cameras_from_config
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
 from wam_tt.world import scene as scene_mod
 from wam_tt.world.launcher import BallState, Launcher, load_ball_states
+from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import World
 
 ROOT = Path(__file__).resolve().parent.parent

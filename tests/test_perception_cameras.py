@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from wam_tt import config
-from wam_tt.perception import Camera, CameraRig, DelayLine, Frame, Measurement, Occluders, cameras_from_config
+from wam_tt.perception import Camera, CameraRig, DelayLine, Frame, Measurement, cameras_from_config
 from wam_tt.world.launcher import BallState
+from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import World
 
 

@@ -18,13 +18,14 @@ import mujoco
 import numpy as np
 
 from wam_tt.config import Config, ConfigError
-from wam_tt.perception import DelayLine, Occluders, make_rig
+from wam_tt.perception import DelayLine, make_rig
 from wam_tt.strategy import demonstration
 from wam_tt.strategy.brain import Brain
 from wam_tt.strategy.hitting import speed_and_angle_error
 from wam_tt.world import scene as scene_mod
 from wam_tt.world.judge import Judge, Verdict
 from wam_tt.world.launcher import BallState, Launcher, Replay, load_ball_states, trial_rng
+from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import SimulationError, World
 
 SCENARIOS = ("launcher", "hanging", "replay")

@@ -17,7 +17,6 @@ from wam_tt.perception.cameras import (
     DelayLine,
     Frame,
     Measurement,
-    Occluders,
     cameras_from_config,
 )
 from wam_tt.perception.triangulation import Point3, Triangulator
@@ -35,7 +34,6 @@ __all__ = [
     "DelayLine",
     "Frame",
     "Measurement",
-    "Occluders",
     "Point3",
     "Tracker",
     "Triangulator",

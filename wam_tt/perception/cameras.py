@@ -18,13 +18,11 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 if TYPE_CHECKING:
-    import mujoco
-
     from wam_tt.config import PerceptionConfig
 
 
@@ -104,24 +102,10 @@ class Frame:
     detections: tuple[Measurement, ...]
 
 
-class Occluders:
-    """World side: ray casts in the world's MuJoCo model, the ball's own body excluded.
+class LineOfSight(Protocol):
+    """What the rig needs to know of the world to model occlusion (world.occlusion.Occluders provides it)."""
 
-    Every visible geom blocks the line of sight (arm, racket, net, table, launcher); the ball counts as occluded
-    when the ray from the camera centre to the ball centre hits anything before it.
-    """
-
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, ball_body: int):
-        import mujoco  # only the world side needs MuJoCo
-
-        self._ray = mujoco.mj_ray
-        self.model, self.data, self.ball_body = model, data, ball_body
-        self._geomid = np.zeros(1, dtype=np.int32)
-
-    def blocked(self, origin: np.ndarray, target: np.ndarray) -> bool:
-        # vec = target - origin, so the hit distance is in units of the camera-ball distance: < 1 means in front
-        x = self._ray(self.model, self.data, origin, target - origin, None, 1, self.ball_body, self._geomid)
-        return 0.0 <= x < 1.0
+    def blocked(self, origin: np.ndarray, target: np.ndarray) -> bool: ...
 
 
 class CameraRig:
@@ -139,7 +123,7 @@ class CameraRig:
         # than as numpy calls on tiny arrays
         self._calib = [(*c.rotation.ravel().tolist(), *c.position.tolist()) for c in self.cameras]
 
-    def capture(self, true_ball_pos, time: float, occluders: Occluders | None = None) -> Frame:
+    def capture(self, true_ball_pos, time: float, occluders: LineOfSight | None = None) -> Frame:
         """One exposure at ``time`` of the ball whose true centre is ``true_ball_pos`` (world side only)."""
         cfg, rng = self.cfg, self.rng
         n = len(self.cameras)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import ndimage
 
-from wam_tt.perception.cameras import Frame, Measurement, Occluders, cameras_from_config
+from wam_tt.perception.cameras import Frame, LineOfSight, Measurement, cameras_from_config
 
 if TYPE_CHECKING:
     from wam_tt.config import PerceptionConfig
@@ -78,7 +78,7 @@ class RenderedRig:
             v.elevation = math.degrees(math.asin(fwd[2]))
             self._views.append(v)
 
-    def capture(self, true_ball_pos, time: float, occluders: Occluders) -> Frame:
+    def capture(self, true_ball_pos, time: float, occluders: LineOfSight) -> Frame:
         """Render every camera from the world's data; ``true_ball_pos`` is not used (the image is the truth)."""
         del true_ball_pos
         if self._renderer is None:
