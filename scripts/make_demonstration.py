@@ -41,7 +41,7 @@ def nominal_ball(cfg: Config, source: str) -> tuple[np.ndarray, np.ndarray, np.n
         (launcher.spin_min, launcher.spin_max)))
 
 
-def make(cfg: Config, source: str = "launcher") -> Demonstration:
+def make(cfg: Config, source: str = "launcher", backswing: np.ndarray = BACKSWING) -> Demonstration:
     model = ball_model(cfg)
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
     rest = np.array(cfg.robot.rest_posture)
@@ -56,7 +56,7 @@ def make(cfg: Config, source: str = "launcher") -> Demonstration:
     plan = planner.plan(0.0, crossing.time, crossing.position, crossing.velocity, crossing.spin, rest)
     if plan is None:
         raise SystemExit("no feasible hit for the nominal ball")
-    back = ik.solve(plan.ball_pos + BACKSWING, plan.normal, plan.q)
+    back = ik.solve(plan.ball_pos + backswing, plan.normal, plan.q)
     if not back.converged:
         raise SystemExit("swing-back posture unreachable")
     follow = plan.q + plan.qd * DURATIONS[2] / 2   # decelerating to rest: half the distance at constant speed
@@ -96,8 +96,10 @@ def main() -> None:
     parser.add_argument("--config", type=Path, default=None, help="configuration (mount, hitting plane)")
     parser.add_argument("--nominal", choices=("launcher", "serves"), default="launcher",
                         help="the ball demonstrated on: launcher box centre or median real serve")
+    parser.add_argument("--backswing", type=float, nargs=3, default=tuple(BACKSWING),
+                        help="racket offset of the swing-back posture from the hitting point [m]")
     args = parser.parse_args()
-    demo = make(load(args.config), args.nominal)
+    demo = make(load(args.config), args.nominal, np.array(args.backswing))
     demo.save(args.out)
     plot(demo, args.figure)
     i = demo.hit_index
