@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
+
+# offscreen rendering (videos, the rendered camera mode) needs a headless OpenGL: MuJoCo picks its backend on
+# first import, so say it before anything imports mujoco
+os.environ.setdefault("MUJOCO_GL", "egl")
 from pathlib import Path
 from typing import Annotated
 
@@ -45,6 +50,9 @@ def trial(
         "--ball-states", help="Real-ball states (JSON) for --scenario replay; default: the shipped real serves.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the trial as one JSON object.")] = False,
     rrd: Annotated[Path | None, typer.Option("--rrd", help="Also write the episode as a Rerun recording.")] = None,
+    video: Annotated[Path | None, typer.Option("--video", help="Also render the episode to an MP4 file.")] = None,
+    camera: Annotated[str, typer.Option(help="Scene camera of the video (overview, side).")] = "overview",
+    slowdown: Annotated[float, typer.Option(help="Video slow-motion factor (4: four times longer).")] = 1.0,
 ) -> None:
     """Run one seeded trial and print its outcome."""
     from wam_tt import episode
@@ -58,7 +66,8 @@ def trial(
             if scenario != "replay":
                 raise ConfigError("--ball-states is only used with --scenario replay")
             states = load_ball_states(ball_states, cfg.table.height)
-        result, ep = episode.run_trial(cfg, scenario, seed, states, keep_episode=rrd is not None)
+        result, ep = episode.run_trial(cfg, scenario, seed, states,
+                                       keep_episode=rrd is not None or video is not None)
     except (ConfigError, BallStateError) as exc:
         _fail(str(exc))
     if rrd is not None:
@@ -66,6 +75,13 @@ def trial(
             recording.record_episode(cfg, result, ep, rrd)
         except OSError as exc:
             _fail(f"cannot write '{rrd}': {exc}")
+    if video is not None:
+        from wam_tt.video import VideoError, render_episode
+
+        try:
+            render_episode(cfg, result, ep, video, camera=camera, slowdown=slowdown)
+        except (VideoError, OSError) as exc:
+            _fail(str(exc))
     data = result.to_json()
     if as_json:
         typer.echo(json.dumps(data))
