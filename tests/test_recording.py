@@ -261,3 +261,22 @@ def test_eval_records_the_first_trials_without_changing_them(tmp_path):
     files = sorted((tmp_path / "a" / "rrd").iterdir())
     assert [f.name for f in files] == ["trial_00000.rrd"]
     recording.check_recording(files[0])   # a valid recording (raises otherwise)
+
+
+def test_eval_records_exactly_the_failures(tmp_path):
+    def run(out, *extra):
+        cmd = [sys.executable, "-m", "wam_tt.cli", "eval", "--trials", "3", "--workers", "1", "--out", str(out),
+               "--rrd-failures", *extra]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+        assert done.returncode == 0, done.stderr
+        trials = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+        recorded = sorted(f.name for f in (out / "rrd").iterdir())
+        return trials, recorded
+
+    # cut short, no ball reaches the robot: every trial fails and is recorded
+    trials, recorded = run(tmp_path / "short", "--set", "trial.duration=0.4")
+    assert all(not t["returned"] for t in trials)
+    assert recorded == [f"trial_{t['index']:05d}.rrd" for t in trials]
+    # full trials: exactly those not returned are recorded
+    trials, recorded = run(tmp_path / "full")
+    assert recorded == [f"trial_{t['index']:05d}.rrd" for t in trials if not t["returned"]]

@@ -188,13 +188,14 @@ def _json_default(value: Any) -> Any:
 
 
 def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, index: int, seed: int,
-            rrd: str | None = None) -> dict:
-    """One trial as its trials.jsonl record, recorded to the Rerun file `rrd` if given (in the worker, so the
-    episode never crosses processes). A crash inside a trial is recorded as `sim_error`, not fatal."""
+            rrd: str | None = None, only_failures: bool = False) -> dict:
+    """One trial as its trials.jsonl record, recorded to the Rerun file `rrd` if given (only when the ball was
+    not returned, with `only_failures`), in the worker, so the episode never crosses processes. A crash inside a
+    trial is recorded as `sim_error`, not fatal."""
     try:
         result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
                                        keep_episode=rrd is not None)
-        if rrd is not None:
+        if rrd is not None and not (only_failures and result.returned):
             from wam_tt import recording  # rerun is imported only where a trial is recorded
 
             recording.record_episode(cfg, result, ep, Path(rrd))
@@ -571,11 +572,13 @@ def prepare_output(out: Path, spec: RunSpec, resume: bool) -> tuple[list[dict], 
 
 
 def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resume: bool = False,
-             on_result: Callable[[int, list[dict]], None] | None = None, rrd_first: int = 0) -> Outcome:
+             on_result: Callable[[int, list[dict]], None] | None = None, rrd_first: int = 0,
+             rrd_failures: bool = False) -> Outcome:
     """Run the trials of `spec` not yet in `out` and write the run's files; KeyboardInterrupt stops it cleanly.
 
     `on_result(done, records)` is called after every batch of results (the progress bar). The first
-    `rrd_first` trials are also recorded, as `out/rrd/trial_<index>.rrd` (recording changes no result).
+    `rrd_first` trials are also recorded, as `out/rrd/trial_<index>.rrd`, and with `rrd_failures` every trial
+    whose ball was not returned (recording changes no result).
     """
     t0 = time.perf_counter()
     records, valid = prepare_output(out, spec, resume)
@@ -589,9 +592,10 @@ def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resum
             raise EvalError(f"cannot write to '{out}': {exc.strerror}") from None
         done = {r["index"] for r in records}
         todo = spec.items(i for i in range(spec.trials) if i not in done)
-        if rrd_first > 0:
+        if rrd_first > 0 or rrd_failures:
             (out / RRD_DIR).mkdir(exist_ok=True)
-            todo = [(i, s, str(out / RRD_DIR / f"trial_{i:05d}.rrd") if i < rrd_first else None) for i, s in todo]
+            todo = [(i, s, str(out / RRD_DIR / f"trial_{i:05d}.rrd") if i < rrd_first or rrd_failures else None,
+                     rrd_failures and i >= rrd_first) for i, s in todo]
         resumed_from, interrupted, ran = len(records), False, 0
         finished = list(records)  # every record so far, written or waiting, for the running rates
         waiting: dict[int, dict] = {}
@@ -675,6 +679,8 @@ def register(app: typer.Typer) -> None:
             "--ball-states", help="Real-ball states (JSON) for --scenario replay.")] = None,
         rrd_first: Annotated[int, typer.Option(
             "--rrd-first", min=0, help="Also record the first K trials as DIR/rrd/trial_<index>.rrd.")] = 0,
+        rrd_failures: Annotated[bool, typer.Option(
+            "--rrd-failures", help="Also record every trial whose ball was not returned.")] = False,
     ) -> None:
         """Run N seeded trials (in parallel) and write trials.jsonl, summary.json, config.toml and figures."""
         from rich.console import Console
@@ -700,7 +706,8 @@ def register(app: typer.Typer) -> None:
         # a polite kill (SIGTERM) stops like Ctrl-C: the files are finished, not just left whole
         signal.signal(signal.SIGTERM, signal.default_int_handler)
         try:
-            result = evaluate(spec, out, engine, resume=resume, on_result=on_result, rrd_first=rrd_first)
+            result = evaluate(spec, out, engine, resume=resume, on_result=on_result, rrd_first=rrd_first,
+                              rrd_failures=rrd_failures)
         except EvalError as exc:
             progress.stop()
             _fail(str(exc))
