@@ -13,7 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
+
+# as `wam-tt eval` does (wam_tt.cli, evaluation): one BLAS thread per process, set before numpy loads
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 from wam_tt import evaluation
 

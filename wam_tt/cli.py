@@ -9,6 +9,9 @@ import sys
 # offscreen rendering (videos, the rendered camera mode) needs a headless OpenGL: MuJoCo picks its backend on
 # first import, so say it before anything imports mujoco
 os.environ.setdefault("MUJOCO_GL", "egl")
+# a trial's linear algebra is on tiny matrices: BLAS threads only contend for the cores (set before numpy loads)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 from pathlib import Path
 from typing import Annotated
 

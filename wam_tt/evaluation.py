@@ -39,6 +39,7 @@ OUTCOMES = ("returned", "hit", "missed", "net", "out", "sim_error")
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 TRIALS_FILE, SUMMARY_FILE, CONFIG_FILE = "trials.jsonl", "summary.json", "config.toml"
 RRD_DIR = "rrd"
+SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 LANDING_FILE, OUTCOMES_FILE = "landing.png", "outcomes.png"
 _HEADER_PREFIX = "#@ "  # run header lines in config.toml: TOML comments, so the file still loads as --config
 
@@ -247,6 +248,10 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     """forkserver where available: the server imports wam_tt (MuJoCo, Pinocchio) once and every worker is a
     fork of it, so workers start in milliseconds and never inherit the parent's threads (rich's refresh
     thread, Ray's). spawn elsewhere."""
+    # one BLAS thread per worker: a trial's linear algebra is on tiny matrices, and two workers each spinning up
+    # a BLAS thread per core oversubscribe the machine (measured: 1.72x with 2 workers, 2.1x with this)
+    for var in SINGLE_THREAD_ENV:
+        os.environ.setdefault(var, "1")
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(["wam_tt.episode", "wam_tt.evaluation"])
@@ -336,6 +341,7 @@ class RayBackend:
         else:
             # address=None with num_cpus starts a fresh local instance instead of joining one found by RAY_ADDRESS
             kwargs.update(address="local", num_cpus=self.workers, include_dashboard=False)
+        kwargs["runtime_env"] = {"env_vars": dict.fromkeys(SINGLE_THREAD_ENV, "1")}
         try:
             ray.init(**kwargs)
         except (ConnectionError, RuntimeError, ValueError) as exc:
