@@ -18,6 +18,7 @@ from typer.testing import CliRunner
 from wam_tt import recording
 from wam_tt.config import load
 from wam_tt.episode import run_trial
+from wam_tt.perception.cameras import cameras_from_config
 from wam_tt.robot.model import RobotModel
 from wam_tt.world import scene as scene_mod
 
@@ -280,3 +281,107 @@ def test_eval_records_exactly_the_failures(tmp_path):
     # full trials: exactly those not returned are recorded
     trials, recorded = run(tmp_path / "full")
     assert recorded == [f"trial_{t['index']:05d}.rrd" for t in trials if not t["returned"]]
+
+
+# ------------------------------------------------------------------------------------- what the brain saw
+
+def truth_at(episode, times: np.ndarray) -> np.ndarray:
+    """The true ball centre at `times`, interpolated between control ticks."""
+    return np.column_stack([np.interp(times, episode.time, episode.ball_pos[:, k]) for k in range(3)])
+
+
+def test_detections_are_in_each_camera_image_and_project_the_true_ball(recorded, chunks):
+    cfg, _, episode, _ = recorded
+    cameras = cameras_from_config(cfg.perception)
+    total, near = 0, 0
+    for cam in cameras:
+        table = temporal(chunks, f"world/cameras/cam{cam.index}/{recording.DETECTIONS}")
+        assert table.num_rows == len(episode.frame_time)   # one row per delivered frame, empty if not seen
+        times = sim_time(table)
+        for t, row in zip(times, rows(table, "Points2D:positions"), strict=True):
+            for u, v in row:
+                assert 0 <= u <= cam.width and 0 <= v <= cam.height
+                # the true ball at the capture time projects within a few pixels of the detection (clutter
+                # blobs aside)
+                ball = truth_at(episode, np.array([t]))[0]
+                near += np.linalg.norm(np.array(cam.project(ball)[:2]) - [u, v]) < 5.0
+                total += 1
+    assert total == len(episode.detections) > 100
+    assert near > 0.9 * total
+
+
+def test_triangulated_points_are_near_the_true_ball(recorded, chunks):
+    episode = recorded[2]
+    table = temporal(chunks, recording.BALL_TRIANGULATED)
+    assert table.num_rows == len(episode.frame_time)
+    points = rows(table, "Points3D:positions")
+    seen = np.array([len(r) == 1 for r in points])
+    assert seen.sum() > 50
+    pos = np.array([r[0] for r in points if r])
+    err = np.linalg.norm(pos - truth_at(episode, sim_time(table)[seen]), axis=1)
+    assert np.median(err) < 0.01 and err.max() < 0.05
+
+
+def test_the_3_sigma_ellipsoid_follows_the_filter_and_holds_the_ball(recorded, chunks):
+    episode = recorded[2]
+    table = temporal(chunks, recording.BALL_COVARIANCE)
+    assert table.num_rows == len(episode.frame_time)
+    centres = rows(table, "Ellipsoids3D:centers")
+    tracking = np.array([len(r) == 1 for r in centres])
+    assert tracking.sum() > 50 and not tracking.all()
+    half = np.array([r[0] for r in rows(table, "Ellipsoids3D:half_sizes") if r])
+    assert (half > 0).all() and (half < 0.2).all()
+    # the logged axes times their 3σ sizes give back the filter's covariance
+    quats = np.array([r[0] for r in rows(table, "Ellipsoids3D:quaternions") if r])
+    axes = Rotation.from_quat(quats).as_matrix()
+    cov = np.einsum("kij,kj,klj->kil", axes, (half / recording.SIGMAS) ** 2, axes)
+    np.testing.assert_allclose(cov, episode.filter_cov[tracking], rtol=1e-3, atol=1e-9)
+    # the true ball is inside most ellipsoids
+    err = np.array([r[0] for r in centres if r]) - truth_at(episode, sim_time(table)[tracking])
+    inside = np.einsum("ki,kij,kj->k", err, np.linalg.inv(episode.filter_cov[tracking]), err) <= recording.SIGMAS ** 2
+    assert inside.mean() > 0.8
+
+
+def test_innovations_are_a_time_series_of_small_residuals(recorded, chunks):
+    episode = recorded[2]
+    table = temporal(chunks, recording.INNOVATION)
+    innovation = np.array(rows(table, "Scalars:scalars"))
+    assert innovation.shape == (len(episode.innovation_time), 3) and len(innovation) > 50
+    np.testing.assert_allclose(innovation, episode.innovation)
+    assert np.median(np.linalg.norm(innovation, axis=1)) < 0.02
+
+
+def test_the_planned_hit_and_racket_match_the_true_ball_at_the_hit(recorded, chunks):
+    cfg, result, episode, _ = recorded
+    assert result.hit and result.hit_time_s is not None
+    hits = temporal(chunks, recording.PLAN_HIT)
+    made = sim_time(hits)
+    assert hits.num_rows == len(episode.plans) > 1
+    # the plan in force at the hit: the last one made before it
+    k = int(np.searchsorted(made, result.hit_time_s) - 1)
+    (hit,) = rows(hits, "Points3D:positions")[k]
+    plan = episode.plans[k][1]
+    true_ball = truth_at(episode, np.array([plan.time]))[0]
+    assert np.linalg.norm(np.array(hit) - true_ball) < 0.05
+    # the predicted path ends at the hitting point and starts near the true ball when the plan was made
+    (path,) = rows(temporal(chunks, recording.PLAN_PATH), "LineStrips3D:strips")[k]
+    path = np.array(path)
+    np.testing.assert_allclose(path[-1], hit, atol=2e-3)
+    assert np.linalg.norm(path[0] - truth_at(episode, np.array([episode.plans[k][2][0]]))[0]) < 0.05
+    # the planned racket: its axis along the plan's face normal, its centre one contact offset behind the ball
+    (centre,) = rows(temporal(chunks, recording.PLAN_RACKET), "Cylinders3D:centers")[k]
+    (quat,) = rows(temporal(chunks, recording.PLAN_RACKET), "Cylinders3D:quaternions")[k]
+    normal = Rotation.from_quat(quat).apply([0.0, 0.0, 1.0])
+    assert abs(np.dot(normal, plan.normal)) > 0.99   # either face of the blade
+    offset = cfg.ball.radius + cfg.racket.thickness / 2
+    assert np.linalg.norm(np.array(centre) + offset * plan.normal - np.array(hit)) < 0.02
+    (vector,) = rows(temporal(chunks, recording.PLAN_RACKET_VEL), "Arrows3D:vectors")[k]
+    np.testing.assert_allclose(np.array(vector) / recording.RACKET_VEL_SCALE, plan.racket_vel, rtol=1e-5)
+    # after the stroke the plan is dropped: the last row is empty
+    assert rows(hits, "Points3D:positions")[-1] == []
+
+
+def test_the_blueprint_has_the_camera_views(recorded):
+    cfg = recorded[0]
+    blueprint = recording.default_blueprint(len(cfg.perception.cameras))
+    assert blueprint is not None

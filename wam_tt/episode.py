@@ -47,6 +47,17 @@ class Episode:
     estimate: np.ndarray      # (T, 3) the filter's ball position (NaN when not tracking)
     stages: list[tuple[float, str]]
     verdict: Verdict
+    # the brain's perception, per delivered frame (F frames, in delivery order), stamped with its capture time
+    frame_time: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (F,) capture times [s]
+    detections: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (N, 4) frame index, camera, u, v
+    triangulated: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (F, 3), NaN when none
+    filter_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))    # (F, 3) after the frame, NaN if lost
+    filter_cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))  # (F, 3, 3) position covariance
+    innovation_time: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (L,) capture time of each update
+    innovation: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))    # (L, 3) z - Hx [m]
+    # each change of the brain's plan: (control time, plan or None, filter (time, state) it came from,
+    # planned racket (centre, rotation))
+    plans: list[tuple] = field(default_factory=list)
 
 
 @dataclass
@@ -189,8 +200,25 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         episode = Episode(time=np.array(log.time), q=np.array(log_q), qd=np.array(log_qd), q_des=np.array(log.q_des),
                           qd_des=np.array(log.qd_des), torque=np.array(log.torque),
                           ball_pos=truth[1][np.minimum(ticks, len(truth[1]) - 1)], estimate=estimate,
-                          stages=[(s.start, s.name) for s in brain.supervisor.log.stages], verdict=verdict)
+                          stages=[(s.start, s.name) for s in brain.supervisor.log.stages], verdict=verdict,
+                          **_perception_log(log))
     return result, episode
+
+
+def _perception_log(log) -> dict:
+    """The brain's per-frame perception log as the Episode's arrays."""
+    nan3 = np.full(3, np.nan)
+    detections = [(i, m.camera, m.u, m.v) for i, f in enumerate(log.frames) for m in f.detections]
+    return {
+        "frame_time": np.array([f.capture_time for f in log.frames], dtype=float),
+        "detections": np.array(detections, dtype=float).reshape(-1, 4),
+        "triangulated": np.array([nan3 if p is None else p for p in log.points], dtype=float).reshape(-1, 3),
+        "filter_pos": np.array([nan3 if s is None else s[0] for s in log.filter_state], dtype=float).reshape(-1, 3),
+        "filter_cov": np.array([np.full((3, 3), np.nan) if s is None else s[1] for s in log.filter_state],
+                            dtype=float).reshape(-1, 3, 3),
+        "innovation_time": np.array(log.innovation_time, dtype=float),
+        "innovation": np.array(log.innovation, dtype=float).reshape(-1, 3),
+        "plans": list(log.plans)}
 
 
 class _HitMetrics:

@@ -56,6 +56,15 @@ BALL_TRUE = "world/ball/true"
 BALL_PATH = "world/ball/true_path"
 BALL_ESTIMATE = "world/ball/estimate"
 BALL_EVENTS = "world/ball/events"
+BALL_TRIANGULATED = "world/ball/triangulated"
+BALL_COVARIANCE = "world/ball/estimate_3sigma"
+PLAN = "world/plan"
+PLAN_PATH = f"{PLAN}/predicted_path"
+PLAN_HIT = f"{PLAN}/hitting_point"
+PLAN_RACKET = f"{PLAN}/racket"
+PLAN_RACKET_VEL = f"{PLAN}/racket_velocity"
+DETECTIONS = "detections"       # child of each camera, under its Pinhole: drawn in that camera's image
+INNOVATION = "plots/innovation"
 STAGES = "events/stages"
 JUDGE = "events/judge"
 PLOTS = "plots"
@@ -67,6 +76,10 @@ PLANE_HALF_SIZE = 5.0  # [m] for a MuJoCo plane of size 0 (infinite)
 
 ACTUAL_RGB, DESIRED_RGB, LIMIT_RGB = (31, 119, 180), (255, 127, 14), (150, 150, 150)
 TRUE_BALL_RGB, ESTIMATE_RGB, EVENT_RGB = (255, 140, 0), (0, 200, 255), (255, 40, 40)
+TRIANGULATED_RGB, PLAN_RGB, DETECTION_RGB = (60, 220, 60), (220, 0, 220), (255, 255, 0)
+SIGMAS = 3.0              # the covariance ellipsoid's size
+PREDICTION_DT = 0.04      # [s] step of the drawn predicted trajectory (the bounce corners are added)
+RACKET_VEL_SCALE = 0.1    # [s] the planned racket velocity arrow is this many seconds of travel long
 
 
 class RecordingError(Exception):
@@ -94,7 +107,7 @@ def record_episode(cfg: Config, result: TrialResult, episode: Episode, path: str
     try:
         # the context manager flushes and closes the file sink on exit
         with rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4()) as rec:
-            rec.save(tmp, default_blueprint=default_blueprint())
+            rec.save(tmp, default_blueprint=default_blueprint(len(cfg.perception.cameras)))
             rec.send_recording_name(f"{result.scenario} seed {result.seed}: {result.outcome}")
             _log_episode(rec, cfg, result, episode)
         tmp.replace(path)
@@ -114,6 +127,8 @@ def _log_episode(rec: rr.RecordingStream, cfg: Config, result: TrialResult, ep: 
     _log_ball(rec, cfg, ep, times)
     _log_events(rec, result, ep)
     _log_joint_series(rec, static, ep, times)
+    _log_perception(rec, cfg, ep)
+    _log_plans(rec, cfg, ep)
 
 
 @dataclass
@@ -277,6 +292,96 @@ def _log_events(rec: rr.RecordingStream, result: TrialResult, ep: Episode) -> No
                          columns=rr.Points3D.columns(positions=[e.pos for e in events], labels=[e.kind for e in events]))
 
 
+def _log_perception(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
+    """What the brain computed from each delivered frame, at the frame's capture time: each camera's detections in
+    its own image, the triangulated point, the filter's 3σ ellipsoid after the frame, and the innovations."""
+    import rerun as rr
+
+    if not len(ep.frame_time):
+        return
+    frames = rr.TimeColumn(TIMELINE, duration=ep.frame_time)
+    n_frames = len(ep.frame_time)
+    frame_of, camera = ep.detections[:, 0].astype(np.int64), ep.detections[:, 1].astype(np.int64)
+    for i in range(len(cfg.perception.cameras)):
+        entity = f"{CAMERAS}/cam{i}/{DETECTIONS}"
+        mine = camera == i
+        rec.log(entity, rr.Points2D.from_fields(radii=[4.0], colors=[DETECTION_RGB]), static=True)
+        rec.send_columns(entity, indexes=[frames], columns=rr.Points2D.columns(
+            positions=ep.detections[mine, 2:4]).partition(np.bincount(frame_of[mine], minlength=n_frames)))
+    seen = ~np.isnan(ep.triangulated).any(axis=1)
+    rec.log(BALL_TRIANGULATED, rr.Points3D.from_fields(radii=[0.6 * cfg.ball.radius], colors=[TRIANGULATED_RGB]),
+            static=True)
+    rec.send_columns(BALL_TRIANGULATED, indexes=[frames], columns=rr.Points3D.columns(
+        positions=ep.triangulated[seen]).partition(seen.astype(np.int32)))
+    tracking = ~np.isnan(ep.filter_pos).any(axis=1)
+    # principal axes of the position covariance: half sizes SIGMAS·sqrt(eigenvalue), orientation the eigenvectors
+    variances, axes = np.linalg.eigh(ep.filter_cov[tracking])
+    axes[np.linalg.det(axes) < 0, :, 2] *= -1   # a proper rotation
+    rec.log(BALL_COVARIANCE, rr.Ellipsoids3D.from_fields(colors=[(*ESTIMATE_RGB, 80)],
+                                                         fill_mode=rr.components.FillMode.Solid), static=True)
+    rec.send_columns(BALL_COVARIANCE, indexes=[frames], columns=rr.Ellipsoids3D.columns(
+        centers=ep.filter_pos[tracking], half_sizes=SIGMAS * np.sqrt(np.maximum(variances, 0.0)),
+        quaternions=_quat_from_matrix(axes)).partition(tracking.astype(np.int32)))
+    if len(ep.innovation_time):
+        rec.log(INNOVATION, rr.SeriesLines(names=("x", "y", "z"), colors=((228, 26, 28), (77, 175, 74),
+                                                                          (55, 126, 184))), static=True)
+        rec.send_columns(INNOVATION, indexes=[rr.TimeColumn(TIMELINE, duration=ep.innovation_time)],
+                         columns=rr.Scalars.columns(scalars=ep.innovation))
+
+
+def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) rotation matrices as (K, 4) quaternions (x, y, z, w)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(m).as_quat() if len(m) else np.zeros((0, 4))
+
+
+def _log_plans(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
+    """Each new plan when it was made: the predicted ball path to the hit (from the filter state the plan came
+    from), the hitting point, the planned racket pose and velocity; all empty while there is no plan."""
+    import rerun as rr
+
+    from wam_tt import ballistics
+
+    if not ep.plans:
+        return
+    model = ballistics.from_config(cfg)
+    made = rr.TimeColumn(TIMELINE, duration=[p[0] for p in ep.plans])
+    live = np.array([p[1] is not None for p in ep.plans])
+    plans = [p for p in ep.plans if p[1] is not None]
+    strips, has_path = [], []
+    for _, plan, state, _ in ep.plans:
+        if plan is None or state is None or plan.time < state[0]:
+            has_path.append(0)
+            continue
+        x = state[1]
+        path = ballistics.propagate(x[:3], x[3:6], x[6:], plan.time - state[0], model, dt=PREDICTION_DT)
+        # a coarse grid, with the bounces (located exactly by the integrator) put in: the corner is drawn
+        times = np.concatenate([path.times, [b.time for b in path.bounces]])
+        points = np.concatenate([path.positions, np.array([b.position for b in path.bounces]).reshape(-1, 3)])
+        strips.append(points[np.argsort(times, kind="stable")])
+        has_path.append(1)
+    rec.log(PLAN_PATH, rr.LineStrips3D.from_fields(colors=[PLAN_RGB], radii=[0.003]), static=True)
+    rec.send_columns(PLAN_PATH, indexes=[made], columns=rr.LineStrips3D.columns(strips=strips).partition(has_path))
+    partition = live.astype(np.int32)
+    rec.log(PLAN_HIT, rr.Points3D.from_fields(radii=[cfg.ball.radius], colors=[PLAN_RGB]), static=True)
+    rec.send_columns(PLAN_HIT, indexes=[made], columns=rr.Points3D.columns(
+        positions=np.array([p[1].ball_pos for p in plans]).reshape(-1, 3),
+        labels=[f"hit at {p[1].time:.3f} s" for p in plans]).partition(partition))
+    centres = np.array([p[3][0] for p in plans]).reshape(-1, 3)
+    rotations = np.array([p[3][1] for p in plans]).reshape(-1, 3, 3)
+    # the blade as a flat cylinder along its normal (the racket frame's z axis), centred on the racket centre
+    rec.log(PLAN_RACKET, rr.Cylinders3D.from_fields(lengths=[cfg.racket.thickness], radii=[cfg.racket.radius],
+                                                    colors=[(*PLAN_RGB, 120)], fill_mode=rr.components.FillMode.Solid),
+            static=True)
+    rec.send_columns(PLAN_RACKET, indexes=[made], columns=rr.Cylinders3D.columns(
+        centers=centres, quaternions=_quat_from_matrix(rotations)).partition(partition))
+    rec.log(PLAN_RACKET_VEL, rr.Arrows3D.from_fields(colors=[PLAN_RGB], radii=[0.004]), static=True)
+    rec.send_columns(PLAN_RACKET_VEL, indexes=[made], columns=rr.Arrows3D.columns(
+        origins=centres, vectors=RACKET_VEL_SCALE * np.array([p[1].racket_vel for p in plans]).reshape(-1, 3),
+        labels=[f"{np.linalg.norm(p[1].racket_vel):.2f} m/s" for p in plans]).partition(partition))
+
+
 @functools.lru_cache(maxsize=4)
 def _torque_limits(robot: RobotConfig, racket: RacketConfig) -> np.ndarray:
     return RobotModel.from_config(robot, racket).torque_limits
@@ -320,17 +425,21 @@ def _log_joint_series(rec: rr.RecordingStream, static: _StaticScene, ep: Episode
                              columns=rr.Scalars.columns(scalars=np.array([[limit, -limit]] * 2)))
 
 
-def default_blueprint():
-    """The 3D scene with the event log under it, and the joint plots beside it."""
+def default_blueprint(n_cameras: int = 4):
+    """The 3D scene with the camera views and the event log under it, and the plots beside it."""
     import rerun.blueprint as rrb
 
+    cameras = [rrb.Spatial2DView(origin=f"{CAMERAS}/cam{i}", name=f"cam{i}") for i in range(n_cameras)]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(rrb.Spatial3DView(origin=WORLD, name="scene"),
-                         rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
+                         *([rrb.Horizontal(*cameras)] if cameras else []),
+                         rrb.TextLogView(origin="events", name="events"),
+                         row_shares=[4, 2, 1] if cameras else [4, 1]),
             rrb.Vertical(rrb.TimeSeriesView(origin=POSITION, name="joint positions [rad]"),
                          rrb.TimeSeriesView(origin=VELOCITY, name="joint velocities [rad/s]"),
-                         rrb.TimeSeriesView(origin=TORQUE, name="joint torques [Nm]")),
+                         rrb.TimeSeriesView(origin=TORQUE, name="joint torques [Nm]"),
+                         rrb.TimeSeriesView(origin=INNOVATION, name="filter innovation [m]")),
             column_shares=[3, 2]),
         collapse_panels=True)
 

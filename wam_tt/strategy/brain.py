@@ -34,6 +34,18 @@ class BrainLog:
     qdd_des: list[np.ndarray] = field(default_factory=list)
     torque: list[np.ndarray] = field(default_factory=list)
     estimate: list[np.ndarray | None] = field(default_factory=list)   # filtered ball position now, when tracking
+    # per delivered frame (capture-time order): the frame itself (its detections), the point triangulated from it
+    # (None if none), and the filter's position and position covariance after it (None while not tracking)
+    frames: list[Frame] = field(default_factory=list)
+    points: list[np.ndarray | None] = field(default_factory=list)
+    filter_state: list[tuple[np.ndarray, np.ndarray] | None] = field(default_factory=list)
+    # the filter's innovations (z - Hx before each Kalman update), at the point's capture time
+    innovation_time: list[float] = field(default_factory=list)
+    innovation: list[np.ndarray] = field(default_factory=list)
+    # each change of the current plan: (control time, plan or None, the filter state it was made from as
+    # (time, 9-vector), the planned racket centre and rotation from the brain's own kinematics)
+    plans: list[tuple[float, HittingPlan | None, tuple[float, np.ndarray] | None,
+                      tuple[np.ndarray, np.ndarray] | None]] = field(default_factory=list)
 
 
 class Brain:
@@ -72,7 +84,10 @@ class Brain:
              ) -> np.ndarray:
         updated = False
         for frame in frames:
-            updated |= self.tracker.process(frame)
+            if keep_log:
+                updated |= self._process_logged(frame)
+            else:
+                updated |= self.tracker.process(frame)
         stage = self.supervisor.stage
         if stage in ("strike", "follow_through"):
             # the filter must know when the robot's own racket sends the ball back (from its kinematics)
@@ -101,7 +116,32 @@ class Brain:
             log.qdd_des.append(qdd_des)
             log.torque.append(tau)
             log.estimate.append(self.tracker.filter.position_at(t))
+            if self.plan is not (log.plans[-1][1] if log.plans else None):
+                self._log_plan(t)
         return tau
+
+    def _process_logged(self, frame: Frame) -> bool:
+        """`Tracker.process`, keeping what it computed from the frame (for the recorder)."""
+        filt, log = self.tracker.filter, self.log
+        n_updates = filt.n_updates
+        updated = self.tracker.process(frame)
+        point = self.tracker.last_point
+        log.frames.append(frame)
+        log.points.append(None if point is None else point.position)
+        log.filter_state.append((filt.kf.x[:3, 0].copy(), filt.kf.P[:3, :3].copy()) if filt.tracking else None)
+        if filt.n_updates > n_updates:   # a Kalman update (not the start of a track): its innovation
+            log.innovation_time.append(point.time)
+            log.innovation.append(filt.kf.y[:, 0].copy())
+        return updated
+
+    def _log_plan(self, t: float) -> None:
+        plan, filt = self.plan, self.tracker.filter
+        if plan is None:
+            self.log.plans.append((t, None, None, None))
+            return
+        state = (filt.time, filt.kf.x[:, 0].copy()) if filt.tracking else None
+        centre, rot = self.robot.racket_pose(plan.q)
+        self.log.plans.append((t, plan, state, (centre.copy(), rot.copy())))
 
     def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane.
