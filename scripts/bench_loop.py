@@ -14,7 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
+
+# as the `wam-tt` command does: one BLAS thread (tiny matrices), set before numpy loads
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 from collections import defaultdict
 from contextlib import contextmanager
 

@@ -154,10 +154,9 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
             t = world.time
             q, qd = world.encoders()
             tau = brain.tick(t, q, qd, frames_in_flight.pop_ready(t), keep_log=keep_episode)
-            metrics.joints(q, qd, brain)
-            if keep_episode:
-                log_q.append(q)
-                log_qd.append(qd)
+            # the encoders' readings are kept always (two list appends): the joint peaks come from them at the end
+            log_q.append(q)
+            log_qd.append(qd)
             world.step(tau, 0)   # the motors hold this command for the whole control period
             for _ in range(substeps):
                 world.step()
@@ -178,6 +177,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
                 break
     except SimulationError:
         outcome_override = "sim_error"
+    metrics.joints(np.array(log_q), np.array(log_qd), brain)
     verdict = judge.verdict()
     if outcome_override:
         verdict.outcome, verdict.returned = outcome_override, False
@@ -234,10 +234,12 @@ class _HitMetrics:
         self.limit_violation = 0.0
         self._vel = np.zeros(6)
 
-    def joints(self, q, qd, brain: Brain) -> None:
-        self.peak_qd = max(self.peak_qd, float(np.max(np.abs(qd))))
-        r = brain.robot
-        self.limit_violation = max(self.limit_violation, float(np.max(np.maximum(r.q_min - q, q - r.q_max))))
+    def joints(self, q: np.ndarray, qd: np.ndarray, brain: Brain) -> None:
+        """Peak joint speed and the deepest excursion past a joint range, over the (T, n) encoder readings."""
+        if len(q):
+            r = brain.robot
+            self.peak_qd = float(np.abs(qd).max())
+            self.limit_violation = float(np.maximum(r.q_min - q, q - r.q_max).max())
 
     def on_events(self, events, world: World, brain: Brain) -> None:
         for event in events:
