@@ -336,6 +336,9 @@ def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(m).as_quat() if len(m) else np.zeros((0, 4))
 
 
+PATH_REDRAW_M = 0.01
+
+
 def _log_plans(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
     """Each new plan when it was made: the predicted ball path to the hit (from the filter state the plan came
     from), the hitting point, the planned racket pose and velocity; all empty while there is no plan."""
@@ -350,10 +353,18 @@ def _log_plans(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
     live = np.array([p[1] is not None for p in ep.plans])
     plans = [p for p in ep.plans if p[1] is not None]
     strips, has_path = [], []
-    for _, plan, state, _ in ep.plans:
+    last_live = max((i for i, p in enumerate(ep.plans) if p[1] is not None), default=-1)
+    drawn = None
+    for i, (_, plan, state, _) in enumerate(ep.plans):
         if plan is None or state is None or plan.time < state[0]:
             has_path.append(0)
             continue
+        # integrating a path per plan is most of this function's cost: a path is drawn again only when the
+        # hitting point has moved by a centimetre, and for the plan that was struck (the path stays in view)
+        if drawn is not None and i != last_live and np.linalg.norm(plan.ball_pos - drawn) < PATH_REDRAW_M:
+            has_path.append(0)
+            continue
+        drawn = plan.ball_pos
         x = state[1]
         path = ballistics.propagate(x[:3], x[3:6], x[6:], plan.time - state[0], model, dt=PREDICTION_DT)
         # a coarse grid, with the bounces (located exactly by the integrator) put in: the corner is drawn
