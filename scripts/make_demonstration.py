@@ -22,7 +22,6 @@ from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.demonstration import PHASES, Demonstration, scripted_forehand
 from wam_tt.strategy.hitting import HittingParams, HittingPlanner
-from wam_tt.validation import ball_model
 from wam_tt.world.launcher import load_ball_states
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,7 +41,7 @@ def nominal_ball(cfg: Config, source: str) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def make(cfg: Config, source: str = "launcher", backswing: np.ndarray = BACKSWING) -> Demonstration:
-    model = ball_model(cfg)
+    model = ballistics.from_config(cfg)
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
     rest = np.array(cfg.robot.rest_posture)
     ik = RacketIK(robot, preferred=rest)

@@ -120,7 +120,7 @@ def measure_bounces(cfg: Config) -> dict:
     2/5 at 7 mm). The error depends on where in a step the ball arrives and halves with h.
     """
     world = World(validation.contact_only(cfg))
-    model = validation.ball_model(cfg)
+    model = ballistics.from_config(cfg)
     vin, win, vout, wout = [], [], [], []
     for speed in BOUNCE_SPEEDS:
         for angle in np.radians(BOUNCE_ANGLES):
@@ -158,7 +158,7 @@ def flight_cases() -> dict[str, np.ndarray]:
 
 
 def measure_flight(cfg: Config) -> dict:
-    model = validation.ball_model(cfg)
+    model = ballistics.from_config(cfg)
     vel = FLIGHT_SPEED * np.array([0.0, -math.cos(FLIGHT_ELEVATION), math.sin(FLIGHT_ELEVATION)])
     out = {}
     for name, spin in flight_cases().items():

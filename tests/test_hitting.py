@@ -8,7 +8,6 @@ from wam_tt.config import Config
 from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.hitting import HittingParams, HittingPlanner, net_clearance, outgoing_velocity
-from wam_tt.validation import ball_model
 from wam_tt.world.launcher import Launcher
 
 
@@ -17,9 +16,9 @@ def planner():
     cfg = Config()
     model = RobotModel.from_config(cfg.robot, cfg.racket)
     ik = RacketIK(model, preferred=np.array(cfg.robot.rest_posture))
-    hp = HittingPlanner(HittingParams(), ball_model(cfg), ik, cfg.table.net_height,
+    hp = HittingPlanner(HittingParams(), ballistics.from_config(cfg), ik, cfg.table.net_height,
                         racket_half_thickness=cfg.racket.thickness / 2)
-    return cfg, ball_model(cfg), hp, model
+    return cfg, ballistics.from_config(cfg), hp, model
 
 
 def test_vacuum_shot_equals_the_parabola():

@@ -102,7 +102,7 @@ def bounce_grid():
 
 
 def test_bounce_with_spin_matches_the_analytic_model(contact_world):
-    model = validation.ball_model(CFG)
+    model = ballistics.from_config(CFG)
     vin, win, vout, wout = [], [], [], []
     for vel, spin in bounce_grid():
         v, w = validation.table_impact(CFG, vel, spin, contact_world)
@@ -128,11 +128,11 @@ def test_flight_with_drag_and_magnus_matches_ballistics(spin):
     spin = np.array(spin)
     times, pos = validation.free_flight(CFG, vel, spin, 0.5)
     ref, _ = ballistics.flight_trajectory(validation.FREE_FLIGHT_START, vel, spin, times[[0, -1]],
-                                          validation.ball_model(CFG))
+                                          ballistics.from_config(CFG))
     assert np.linalg.norm(pos[-1] - ref[-1]) < 3e-3
     # and the flight really is shaped by the air: vacuum would be centimetres away
     vacuum, _ = ballistics.fly(validation.FREE_FLIGHT_START, vel, spin, 0.5,
-                               dataclasses.replace(validation.ball_model(CFG), drag_k=0.0, magnus=0.0))
+                               dataclasses.replace(ballistics.from_config(CFG), drag_k=0.0, magnus=0.0))
     assert np.linalg.norm(pos[-1] - vacuum) > 0.03
 
 

@@ -143,7 +143,9 @@ class StrategyConfig:
     replan_period: float = _spec(0.02, lo=0.0, hi=1.0,
                                  doc="re-plan from the filter at most this often [s] (0: every frame)")
     strike_time: float = _spec(0.45, lo=0.05, hi=2.0, doc="duration of the hitting primitive [s]")
-    swing_back_time: float = _spec(0.5, lo=0.05, hi=2.0, doc="duration of the swing back [s]")
+    swing_back_time: float = _spec(0.5, lo=0.05, hi=2.0,
+                                   doc="nominal swing back [s]: how long before the strike the brain may start "
+                                       "(and the hanging ball's wait)")
     return_time: float = _spec(1.0, lo=0.05, hi=5.0, doc="return to the rest posture [s] (MPI: 1 s)")
     goal_filter_time: float = _spec(0.04, lo=0.002, hi=1.0,
                                     doc="time constant with which the strike's goal follows a new plan [s]")

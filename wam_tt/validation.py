@@ -12,7 +12,6 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from wam_tt import ballistics
 from wam_tt.config import Config
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
@@ -21,11 +20,6 @@ from wam_tt.world.sim import World
 
 #: a point beside the table where the ball flies freely (nothing to hit but the floor)
 FREE_FLIGHT_START = np.array([3.0, 1.5, 2.0])
-
-
-def ball_model(cfg: Config) -> ballistics.BallModel:
-    """The analytic model with the same constants as the configured scene (alias of `ballistics.from_config`)."""
-    return ballistics.from_config(cfg)
 
 
 def contact_only(cfg: Config) -> Config:

@@ -66,7 +66,7 @@ class Brain:
                                       racket_half_thickness=cfg.racket.thickness / 2)
         dt = 1.0 / cfg.robot.control_rate
         self.supervisor = Supervisor(demo, self.planner, self.rest, dt,
-                                     SupervisorParams(strike_time=s.strike_time, swing_back_time=s.swing_back_time,
+                                     SupervisorParams(strike_time=s.strike_time,
                                                       return_time=s.return_time,
                                                       goal_filter_time=s.goal_filter_time))
         self.controller = InverseDynamicsController(self.robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd))

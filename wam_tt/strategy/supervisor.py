@@ -36,7 +36,6 @@ STAGES = ("await", "swing_back", "strike", "follow_through", "return")
 class SupervisorParams:
     strike_time: float = 0.45          # nominal strike duration [s]; from the demonstration
     min_strike_time: float = 0.25      # a later start than this before the hit is not attempted [s]
-    swing_back_time: float = 0.5       # [s]
     follow_through_time: float = 0.25  # [s]
     return_time: float = 1.0           # [s] (MPI time2return)
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
