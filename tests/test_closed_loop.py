@@ -25,10 +25,12 @@ def test_launcher_balls_are_returned_within_the_mpi_limits(seed):
     # the recorded episode agrees with the verdict: the true ball ends on the far half
     assert episode.ball_pos[-1][1] > 0
     # the filter tracked the ball it never saw directly: its estimate follows the true ball
-    tracked = ~np.isnan(episode.estimate[:, 0])
-    before_hit = tracked & (episode.time < result.hit_time_s - 0.05)
-    assert before_hit.sum() > 100
-    err = np.linalg.norm(episode.estimate[before_hit] - episode.ball_pos[before_hit], axis=1)
+    tracked = ~np.isnan(episode.filter_pos[:, 0])
+    before_hit = tracked & (episode.frame_time < result.hit_time_s - 0.05)
+    assert before_hit.sum() > 50
+    truth = np.column_stack([np.interp(episode.frame_time[before_hit], episode.time, episode.ball_pos[:, k])
+                             for k in range(3)])
+    err = np.linalg.norm(episode.filter_pos[before_hit] - truth, axis=1)
     assert np.median(err) < 0.02
 
 

@@ -88,7 +88,7 @@ def test_the_entities_are_there(chunks):
 
 def test_every_series_has_one_row_per_control_tick(recorded, chunks):
     episode = recorded[2]
-    entities = [recording.BALL_TRUE, recording.BALL_ESTIMATE, *(f"{recording.ROBOT}/{link}" for link in LINKS),
+    entities = [recording.BALL_TRUE, *(f"{recording.ROBOT}/{link}" for link in LINKS),
                 *(f"{root}/{j}" for root in (recording.POSITION, recording.VELOCITY, recording.TORQUE) for j in JOINTS)]
     for entity in entities:
         table = temporal(chunks, entity)
@@ -102,14 +102,18 @@ def test_the_logged_ball_path_is_the_episode_ball(recorded, chunks):
     np.testing.assert_array_equal(logged, episode.ball_pos.astype(np.float32))
 
 
-def test_the_estimate_is_there_only_while_tracking(recorded, chunks):
+def test_the_estimate_is_the_filters_after_each_frame_and_there_only_while_tracking(recorded, chunks):
     episode = recorded[2]
-    logged = rows(temporal(chunks, recording.BALL_ESTIMATE), "Points3D:positions")
-    tracking = ~np.isnan(episode.estimate).any(axis=1)
+    table = temporal(chunks, recording.BALL_ESTIMATE)
+    np.testing.assert_allclose(sim_time(table), episode.frame_time, atol=1e-9)
+    logged = rows(table, "Points3D:positions")
+    tracking = ~np.isnan(episode.filter_pos).any(axis=1)
     assert [len(r) for r in logged] == tracking.astype(int).tolist()
     assert 0 < tracking.sum() < len(tracking)
-    np.testing.assert_array_equal(np.array([r[0] for r in logged if r]),
-                                  episode.estimate[tracking].astype(np.float32))
+    estimate = np.array([r[0] for r in logged if r])
+    np.testing.assert_array_equal(estimate, episode.filter_pos[tracking].astype(np.float32))
+    # and it is the ball: within 2 cm of the true ball at the frame's capture time (median)
+    assert np.median(np.linalg.norm(estimate - truth_at(episode, episode.frame_time[tracking]), axis=1)) < 0.02
 
 
 def test_joint_series_are_actual_desired_and_torque_with_limits(recorded, chunks):
@@ -151,6 +155,24 @@ def test_link_and_geom_poses_compose_to_mujocos_geom_pose(recorded, chunks):
         handle = scene.model.geom("racket_handle").id
         np.testing.assert_allclose(body_t + body_q.apply(local_t), data.geom_xpos[handle], atol=1e-5)
         np.testing.assert_allclose((body_q * local_q).as_matrix(), data.geom_xmat[handle].reshape(3, 3), atol=1e-5)
+
+
+def test_vectorised_link_poses_equal_mujocos_kinematics():
+    cfg = load()
+    scene = scene_mod.build(cfg)
+    model = scene.model
+    bodies = [b for b in range(model.nbody) if model.body_weldid[b] != 0
+              and model.body_rootid[b] != model.body_rootid[scene.ball_body]]
+    q = np.random.default_rng(3).uniform(-3.0, 3.0, (50, len(scene.arm_joint_ids)))
+    positions, quaternions = recording.link_poses(model, scene.arm_joint_ids, bodies, q)
+    data = mujoco.MjData(model)
+    for k in range(len(q)):
+        data.qpos[scene.arm_qpos] = q[k]
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(positions[k], data.xpos[bodies], atol=1e-12)
+        # q and -q are the same rotation
+        sign = np.sign(np.sum(quaternions[k] * data.xquat[bodies], axis=1))[:, None]
+        np.testing.assert_allclose(sign * quaternions[k], data.xquat[bodies], atol=1e-12)
 
 
 def test_camera_frusta_look_at_their_targets(recorded, chunks):

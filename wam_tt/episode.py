@@ -44,7 +44,6 @@ class Episode:
     qd_des: np.ndarray
     torque: np.ndarray        # (T, n) commanded (after saturation)
     ball_pos: np.ndarray      # (T, 3) true ball centre
-    estimate: np.ndarray      # (T, 3) the filter's ball position (NaN when not tracking)
     stages: list[tuple[float, str]]
     verdict: Verdict
     # the brain's perception, per delivered frame (F frames, in delivery order), stamped with its capture time
@@ -195,11 +194,10 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     episode = None
     if keep_episode:
         log = brain.log
-        estimate = np.array([e if e is not None else np.full(3, np.nan) for e in log.estimate])
         ticks = np.searchsorted(truth[0], np.array(log.time) - 1e-9)
         episode = Episode(time=np.array(log.time), q=np.array(log_q), qd=np.array(log_qd), q_des=np.array(log.q_des),
                           qd_des=np.array(log.qd_des), torque=np.array(log.torque),
-                          ball_pos=truth[1][np.minimum(ticks, len(truth[1]) - 1)], estimate=estimate,
+                          ball_pos=truth[1][np.minimum(ticks, len(truth[1]) - 1)],
                           stages=[(s.start, s.name) for s in brain.supervisor.log.stages], verdict=verdict,
                           **_perception_log(log))
     return result, episode

@@ -107,7 +107,7 @@ def record_episode(cfg: Config, result: TrialResult, episode: Episode, path: str
     try:
         # the context manager flushes and closes the file sink on exit
         with rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4()) as rec:
-            rec.save(tmp, default_blueprint=default_blueprint(len(cfg.perception.cameras)))
+            _save_with_blueprint(rec, tmp, len(cfg.perception.cameras))
             rec.send_recording_name(f"{result.scenario} seed {result.seed}: {result.outcome}")
             _log_episode(rec, cfg, result, episode)
         tmp.replace(path)
@@ -116,19 +116,71 @@ def record_episode(cfg: Config, result: TrialResult, episode: Episode, path: str
     return path
 
 
+def _save_with_blueprint(rec: rr.RecordingStream, path: Path, n_cameras: int) -> None:
+    """`rec.save(path, default_blueprint=default_blueprint(n_cameras))`, from the blueprint's chunks built once.
+
+    Building a blueprint costs 4 to 5 ms a recording, a tenth of a trial; resending its chunks costs 0.5 ms.
+    The resend goes through rerun's bindings (rerun-sdk 0.41); where they have changed, the public way is taken.
+    """
+    import rerun as rr
+
+    try:
+        from rerun import bindings
+        from rerun.recording_stream import RecordingStream
+
+        stream = RecordingStream._from_native(bindings.new_blueprint(
+            application_id=APPLICATION_ID, make_default=False, make_thread_default=False, default_enabled=True))
+        rr.send_chunks(_blueprint_chunks(n_cameras), recording=stream)
+        bindings.save(path=str(path), default_blueprint=stream.memory_recording().storage,
+                      recording=rec.to_native(), write_footer=True)
+    except (AttributeError, ImportError, TypeError):
+        rec.save(path, default_blueprint=default_blueprint(n_cameras))
+
+
+@functools.lru_cache(maxsize=4)
+def _blueprint_chunks(n_cameras: int) -> list:
+    from rerun.blueprint.api import create_in_memory_blueprint
+
+    blueprint = create_in_memory_blueprint(application_id=APPLICATION_ID, blueprint=default_blueprint(n_cameras))
+    return _chunks_of(blueprint.drain_as_bytes(), kind="blueprint")
+
+
+def _chunks_of(rrd: bytes, kind: str) -> list:
+    """The chunks of the one store of `kind` in the encoded stream `rrd` (RrdReader reads files only)."""
+    import rerun as rr
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "chunks.rrd"
+        path.write_bytes(rrd)
+        reader = rr.chunk.RrdReader(path)
+        (store,) = reader.blueprints() if kind == "blueprint" else reader.recordings()
+        return list(reader.stream(store=store))
+
+
 def _log_episode(rec: rr.RecordingStream, cfg: Config, result: TrialResult, ep: Episode) -> None:
     import rerun as rr
 
     static = _static_scene(cfg)
-    for entity, archetypes in static.logs:
-        rec.log(entity, *archetypes, static=True)
+    out = _Chunks()
     times = rr.TimeColumn(TIMELINE, duration=ep.time)
-    _log_link_poses(rec, static, ep.q, times)
-    _log_ball(rec, cfg, ep, times)
-    _log_events(rec, result, ep)
-    _log_joint_series(rec, static, ep, times)
-    _log_perception(rec, cfg, ep)
-    _log_plans(rec, cfg, ep)
+    _log_link_poses(out, static, ep.q, times)
+    _log_ball(out, ep, times)
+    _log_events(out, result, ep)
+    _log_joint_series(out, static, ep, times)
+    _log_perception(out, cfg, ep)
+    _log_plans(out, cfg, ep)
+    # one call for all: each `send_columns` costs a tenth of a millisecond, and a recording has some fifty
+    rr.send_chunks([*static.chunks, *out], recording=rec)
+
+
+class _Chunks(list):
+    """The episode's columns (`send_columns` arguments) as Rerun chunks, to be sent together."""
+
+    def send(self, entity: str, indexes: list, columns) -> None:
+        """Like `send_columns(entity, indexes, columns)`; no indexes make static data."""
+        from rerun.chunk import Chunk
+
+        self.append(Chunk.from_columns(entity, indexes=indexes, columns=columns))
 
 
 @dataclass
@@ -136,7 +188,7 @@ class _StaticScene:
     """What every recording of one configuration shares, built once: Rerun's archetype constructors are slow."""
 
     scene: Scene
-    logs: list[tuple[str, tuple]]   # static (entity, archetypes): geoms, fixed bodies, cameras, plot styles
+    chunks: list                    # static chunks: geoms, fixed bodies, cameras, plot styles (resent as they are)
     moving: list[int]               # bodies that move with the arm
     moving_entities: list[str]
     torque_limits: np.ndarray
@@ -172,7 +224,14 @@ def _static_scene(cfg: Config) -> _StaticScene:
                 logs.append((f"{entity}/{model.geom(g).name or f'geom_{g}'}", (pose, shape)))
     logs += _camera_logs(cfg)
     logs += _series_styles(scene.joint_names)
-    return _StaticScene(scene, logs, moving, moving_entities, _torque_limits(cfg.robot, cfg.racket))
+    logs += _entity_styles(cfg)
+    # logged once into memory and read back as chunks, which every recording of this configuration resends
+    builder = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+    memory = builder.memory_recording()
+    for entity, archetypes in logs:
+        builder.log(entity, *archetypes, static=True)
+    chunks = _chunks_of(memory.drain_as_bytes(), kind="recording")
+    return _StaticScene(scene, chunks, moving, moving_entities, _torque_limits(cfg.robot, cfg.racket))
 
 
 def _body_entity(model: mujoco.MjModel, body: int, robot_root: int) -> str:
@@ -182,27 +241,83 @@ def _body_entity(model: mujoco.MjModel, body: int, robot_root: int) -> str:
     return f"{root}/{model.body(body).name or f'body_{body}'}"
 
 
-def _log_link_poses(rec: rr.RecordingStream, static: _StaticScene, q: np.ndarray, times) -> None:
+def _log_link_poses(out: _Chunks, static: _StaticScene, q: np.ndarray, times) -> None:
     """The moving bodies' world poses at every control tick, from the measured joint positions."""
     import rerun as rr
 
-    model, adr = static.scene.model, static.scene.arm_qpos
-    # a slice writes faster than an index array, and copying the whole pose arrays beats picking rows per tick
-    contiguous = np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
-    arm = slice(int(adr[0]), int(adr[0]) + len(adr)) if contiguous else adr
-    data = mujoco.MjData(model)
-    qpos, xpos, xquat = data.qpos, data.xpos, data.xquat
-    all_pos = np.empty((len(q), model.nbody, 3))
-    all_quat = np.empty((len(q), model.nbody, 4))
-    for i, qi in enumerate(q):
-        qpos[arm] = qi
-        mujoco.mj_kinematics(model, data)
-        all_pos[i] = xpos
-        all_quat[i] = xquat
-    translations, quaternions = all_pos[:, static.moving], _xyzw(all_quat[:, static.moving])
+    scene = static.scene
+    positions, quaternions = link_poses(scene.model, scene.arm_joint_ids, static.moving, q)
+    quaternions = _xyzw(quaternions)
     for k, entity in enumerate(static.moving_entities):
-        rec.send_columns(entity, indexes=[times], columns=rr.Transform3D.columns(
-            translation=translations[:, k], quaternion=quaternions[:, k]))
+        out.send(entity, [times], rr.Transform3D.columns(
+            translation=positions[:, k], quaternion=quaternions[:, k]))
+
+
+def link_poses(model: mujoco.MjModel, joints, bodies: list[int], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (T, B, 3) and quaternions (T, B, 4; w, x, y, z) of `bodies` for T rows of the positions
+    `q` (T, n) of the hinge `joints` (n ids), the other joints at qpos0: MuJoCo's forward kinematics, vectorised
+    over the rows.
+
+    A body may hang below world-fixed bodies and hinges only, as every arm body does: per body one fixed
+    transform and at most one rotation about the hinge axis through its anchor (mj_kinematics' own recipe,
+    angle qpos - qpos0). Element-wise quaternion algebra over all rows costs a small part of calling
+    mj_kinematics per row.
+    """
+    q = np.asarray(q, dtype=float).reshape(len(q), -1)
+    rows = len(q)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)   # the bodies welded to the world
+    column = {int(j): i for i, j in enumerate(joints)}
+    pos: dict[int, np.ndarray] = {}
+    quat: dict[int, np.ndarray] = {}
+    tree = sorted({a for body in bodies for a in _ancestors(model, body)} | set(bodies))   # parents first
+    for b in tree:
+        if model.body_weldid[b] == 0:
+            pos[b] = np.broadcast_to(data.xpos[b], (rows, 3))
+            quat[b] = np.broadcast_to(data.xquat[b], (rows, 4))
+            continue
+        n_joints, j = model.body_jntnum[b], model.body_jntadr[b]
+        if n_joints > 1 or n_joints == 1 and model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ValueError(f"body {model.body(b).name!r} moves by a joint other than one hinge")
+        parent = model.body_parentid[b]
+        x = pos[parent] + _rotate(quat[parent], model.body_pos[b])
+        r = _quat_mul(quat[parent], model.body_quat[b])
+        if n_joints == 1 and j in column:
+            half = 0.5 * (q[:, column[j]] - model.qpos0[model.jnt_qposadr[j]])
+            about_axis = np.column_stack([np.cos(half), np.sin(half)[:, None] * model.jnt_axis[j]])
+            anchor = x + _rotate(r, model.jnt_pos[j])
+            r = _quat_mul(r, about_axis)
+            x = anchor - _rotate(r, model.jnt_pos[j])
+        pos[b], quat[b] = x, r
+    return np.stack([pos[b] for b in bodies], axis=1), np.stack([quat[b] for b in bodies], axis=1)
+
+
+def _ancestors(model: mujoco.MjModel, body: int) -> list[int]:
+    chain = []
+    while body != 0:
+        body = model.body_parentid[body]
+        chain.append(body)
+    return chain
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products of (…, 4) quaternions (w, x, y, z), broadcast."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b), -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """A fixed vector v (3,) rotated by unit quaternions (T, 4): the rotation matrix's rows, written out."""
+    w, x, y, z = quat.T
+    vx, vy, vz = v
+    return np.column_stack([
+        vx * (1 - 2 * (y * y + z * z)) + 2 * vy * (x * y - w * z) + 2 * vz * (x * z + w * y),
+        2 * vx * (x * y + w * z) + vy * (1 - 2 * (x * x + z * z)) + 2 * vz * (y * z - w * x),
+        2 * vx * (x * z - w * y) + 2 * vy * (y * z + w * x) + vz * (1 - 2 * (x * x + y * y))])
 
 
 def _geom_shape(model: mujoco.MjModel, g: int):
@@ -257,42 +372,59 @@ def _camera_logs(cfg: Config) -> list[tuple[str, tuple]]:
     return logs
 
 
-def _log_ball(rec: rr.RecordingStream, cfg: Config, ep: Episode, times) -> None:
+def _entity_styles(cfg: Config) -> list[tuple[str, tuple]]:
+    """How the episode's points, shapes and series are drawn: the same for every episode of a configuration."""
     import rerun as rr
 
-    radius = cfg.ball.radius
-    rec.log(BALL_TRUE, rr.Points3D.from_fields(radii=[radius], colors=[TRUE_BALL_RGB]), static=True)
-    rec.send_columns(BALL_TRUE, indexes=[times], columns=rr.Points3D.columns(positions=ep.ball_pos))
-    rec.log(BALL_PATH, rr.LineStrips3D([ep.ball_pos], colors=[TRUE_BALL_RGB], radii=[0.002]), static=True)
-    # one row per tick; a tick without a filter estimate holds an empty batch, so the point disappears
-    tracking = ~np.isnan(ep.estimate).any(axis=1)
-    rec.log(BALL_ESTIMATE, rr.Points3D.from_fields(radii=[0.8 * radius], colors=[ESTIMATE_RGB]), static=True)
-    rec.send_columns(BALL_ESTIMATE, indexes=[times], columns=rr.Points3D.columns(
-        positions=ep.estimate[tracking]).partition(tracking.astype(np.int32)))
+    solid, radius = rr.components.FillMode.Solid, cfg.ball.radius
+    styles = [
+        (BALL_TRUE, rr.Points3D.from_fields(radii=[radius], colors=[TRUE_BALL_RGB])),
+        (BALL_PATH, rr.LineStrips3D.from_fields(colors=[TRUE_BALL_RGB], radii=[0.002])),
+        (BALL_EVENTS, rr.Points3D.from_fields(radii=[0.015], colors=[EVENT_RGB])),
+        (BALL_TRIANGULATED, rr.Points3D.from_fields(radii=[0.6 * radius], colors=[TRIANGULATED_RGB])),
+        (BALL_ESTIMATE, rr.Points3D.from_fields(radii=[0.8 * radius], colors=[ESTIMATE_RGB])),
+        (BALL_COVARIANCE, rr.Ellipsoids3D.from_fields(colors=[(*ESTIMATE_RGB, 80)], fill_mode=solid)),
+        (INNOVATION, rr.SeriesLines(names=("x", "y", "z"), colors=((228, 26, 28), (77, 175, 74), (55, 126, 184)))),
+        (PLAN_PATH, rr.LineStrips3D.from_fields(colors=[PLAN_RGB], radii=[0.003])),
+        (PLAN_HIT, rr.Points3D.from_fields(radii=[radius], colors=[PLAN_RGB])),
+        # the blade as a flat cylinder along its normal (the racket frame's z axis), centred on the racket centre
+        (PLAN_RACKET, rr.Cylinders3D.from_fields(lengths=[cfg.racket.thickness], radii=[cfg.racket.radius],
+                                                 colors=[(*PLAN_RGB, 120)], fill_mode=solid)),
+        (PLAN_RACKET_VEL, rr.Arrows3D.from_fields(colors=[PLAN_RGB], radii=[0.004])),
+    ]
+    styles += [(f"{CAMERAS}/cam{i}/{DETECTIONS}", rr.Points2D.from_fields(radii=[4.0], colors=[DETECTION_RGB]))
+               for i in range(len(cfg.perception.cameras))]
+    return [(entity, (style,)) for entity, style in styles]
 
 
-def _log_events(rec: rr.RecordingStream, result: TrialResult, ep: Episode) -> None:
+def _log_ball(out: _Chunks, ep: Episode, times) -> None:
+    import rerun as rr
+
+    out.send(BALL_TRUE, [times], rr.Points3D.columns(positions=ep.ball_pos))
+    out.send(BALL_PATH, [], rr.LineStrips3D.columns(strips=[ep.ball_pos]))   # static: the whole path at once
+
+
+def _log_events(out: _Chunks, result: TrialResult, ep: Episode) -> None:
     """The supervisor's stages and the judge's events (bounces, racket contact) as text, the events also in 3D."""
     import rerun as rr
 
     if ep.stages:
         starts, names = zip(*ep.stages, strict=True)
-        rec.send_columns(STAGES, indexes=[rr.TimeColumn(TIMELINE, duration=starts)],
-                         columns=rr.TextLog.columns(text=[f"stage: {n}" for n in names], level=["INFO"] * len(names)))
+        out.send(STAGES, [rr.TimeColumn(TIMELINE, duration=starts)],
+                 rr.TextLog.columns(text=[f"stage: {n}" for n in names], level=["INFO"] * len(names)))
     events = list(ep.verdict.events)
     texts = [f"{e.kind} at ({e.pos[0]:.3f}, {e.pos[1]:.3f}, {e.pos[2]:.3f}) m" for e in events]
     texts.append(f"outcome: {result.outcome}")
     # the judge decides on a physics step, which may fall after the last control tick
     end = max([float(ep.time[-1]) if len(ep.time) else 0.0, *(e.time for e in events)])
-    rec.send_columns(JUDGE, indexes=[rr.TimeColumn(TIMELINE, duration=[e.time for e in events] + [end])],
-                     columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(events) + ["WARN"]))
+    out.send(JUDGE, [rr.TimeColumn(TIMELINE, duration=[e.time for e in events] + [end])],
+             rr.TextLog.columns(text=texts, level=["INFO"] * len(events) + ["WARN"]))
     if events:
-        rec.log(BALL_EVENTS, rr.Points3D.from_fields(radii=[0.015], colors=[EVENT_RGB]), static=True)
-        rec.send_columns(BALL_EVENTS, indexes=[rr.TimeColumn(TIMELINE, duration=[e.time for e in events])],
-                         columns=rr.Points3D.columns(positions=[e.pos for e in events], labels=[e.kind for e in events]))
+        out.send(BALL_EVENTS, [rr.TimeColumn(TIMELINE, duration=[e.time for e in events])],
+                 rr.Points3D.columns(positions=[e.pos for e in events], labels=[e.kind for e in events]))
 
 
-def _log_perception(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
+def _log_perception(out: _Chunks, cfg: Config, ep: Episode) -> None:
     """What the brain computed from each delivered frame, at the frame's capture time: each camera's detections in
     its own image, the triangulated point, the filter's 3σ ellipsoid after the frame, and the innovations."""
     import rerun as rr
@@ -305,28 +437,24 @@ def _log_perception(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
     for i in range(len(cfg.perception.cameras)):
         entity = f"{CAMERAS}/cam{i}/{DETECTIONS}"
         mine = camera == i
-        rec.log(entity, rr.Points2D.from_fields(radii=[4.0], colors=[DETECTION_RGB]), static=True)
-        rec.send_columns(entity, indexes=[frames], columns=rr.Points2D.columns(
+        out.send(entity, [frames], rr.Points2D.columns(
             positions=ep.detections[mine, 2:4]).partition(np.bincount(frame_of[mine], minlength=n_frames)))
     seen = ~np.isnan(ep.triangulated).any(axis=1)
-    rec.log(BALL_TRIANGULATED, rr.Points3D.from_fields(radii=[0.6 * cfg.ball.radius], colors=[TRIANGULATED_RGB]),
-            static=True)
-    rec.send_columns(BALL_TRIANGULATED, indexes=[frames], columns=rr.Points3D.columns(
+    out.send(BALL_TRIANGULATED, [frames], rr.Points3D.columns(
         positions=ep.triangulated[seen]).partition(seen.astype(np.int32)))
+    # the filter's position after each frame, at the frame's capture time; an empty row while it is not tracking
     tracking = ~np.isnan(ep.filter_pos).any(axis=1)
+    partition = tracking.astype(np.int32)
+    out.send(BALL_ESTIMATE, [frames], rr.Points3D.columns(
+        positions=ep.filter_pos[tracking]).partition(partition))
     # principal axes of the position covariance: half sizes SIGMAS·sqrt(eigenvalue), orientation the eigenvectors
     variances, axes = np.linalg.eigh(ep.filter_cov[tracking])
     axes[np.linalg.det(axes) < 0, :, 2] *= -1   # a proper rotation
-    rec.log(BALL_COVARIANCE, rr.Ellipsoids3D.from_fields(colors=[(*ESTIMATE_RGB, 80)],
-                                                         fill_mode=rr.components.FillMode.Solid), static=True)
-    rec.send_columns(BALL_COVARIANCE, indexes=[frames], columns=rr.Ellipsoids3D.columns(
+    out.send(BALL_COVARIANCE, [frames], rr.Ellipsoids3D.columns(
         centers=ep.filter_pos[tracking], half_sizes=SIGMAS * np.sqrt(np.maximum(variances, 0.0)),
-        quaternions=_quat_from_matrix(axes)).partition(tracking.astype(np.int32)))
+        quaternions=_quat_from_matrix(axes)).partition(partition))
     if len(ep.innovation_time):
-        rec.log(INNOVATION, rr.SeriesLines(names=("x", "y", "z"), colors=((228, 26, 28), (77, 175, 74),
-                                                                          (55, 126, 184))), static=True)
-        rec.send_columns(INNOVATION, indexes=[rr.TimeColumn(TIMELINE, duration=ep.innovation_time)],
-                         columns=rr.Scalars.columns(scalars=ep.innovation))
+        out.send(INNOVATION, [rr.TimeColumn(TIMELINE, duration=ep.innovation_time)], rr.Scalars.columns(scalars=ep.innovation))
 
 
 def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
@@ -336,10 +464,10 @@ def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(m).as_quat() if len(m) else np.zeros((0, 4))
 
 
-PATH_REDRAW_M = 0.01
+PATH_REDRAW_M = 0.02  # [m]
 
 
-def _log_plans(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
+def _log_plans(out: _Chunks, cfg: Config, ep: Episode) -> None:
     """Each new plan when it was made: the predicted ball path to the hit (from the filter state the plan came
     from), the hitting point, the planned racket pose and velocity; all empty while there is no plan."""
     import rerun as rr
@@ -360,7 +488,7 @@ def _log_plans(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
             has_path.append(0)
             continue
         # integrating a path per plan is most of this function's cost: a path is drawn again only when the
-        # hitting point has moved by a centimetre, and for the plan that was struck (the path stays in view)
+        # hitting point has moved by PATH_REDRAW_M, and for the plan that was struck (the path stays in view)
         if drawn is not None and i != last_live and np.linalg.norm(plan.ball_pos - drawn) < PATH_REDRAW_M:
             has_path.append(0)
             continue
@@ -372,23 +500,16 @@ def _log_plans(rec: rr.RecordingStream, cfg: Config, ep: Episode) -> None:
         points = np.concatenate([path.positions, np.array([b.position for b in path.bounces]).reshape(-1, 3)])
         strips.append(points[np.argsort(times, kind="stable")])
         has_path.append(1)
-    rec.log(PLAN_PATH, rr.LineStrips3D.from_fields(colors=[PLAN_RGB], radii=[0.003]), static=True)
-    rec.send_columns(PLAN_PATH, indexes=[made], columns=rr.LineStrips3D.columns(strips=strips).partition(has_path))
+    out.send(PLAN_PATH, [made], rr.LineStrips3D.columns(strips=strips).partition(has_path))
     partition = live.astype(np.int32)
-    rec.log(PLAN_HIT, rr.Points3D.from_fields(radii=[cfg.ball.radius], colors=[PLAN_RGB]), static=True)
-    rec.send_columns(PLAN_HIT, indexes=[made], columns=rr.Points3D.columns(
+    out.send(PLAN_HIT, [made], rr.Points3D.columns(
         positions=np.array([p[1].ball_pos for p in plans]).reshape(-1, 3),
         labels=[f"hit at {p[1].time:.3f} s" for p in plans]).partition(partition))
     centres = np.array([p[3][0] for p in plans]).reshape(-1, 3)
     rotations = np.array([p[3][1] for p in plans]).reshape(-1, 3, 3)
-    # the blade as a flat cylinder along its normal (the racket frame's z axis), centred on the racket centre
-    rec.log(PLAN_RACKET, rr.Cylinders3D.from_fields(lengths=[cfg.racket.thickness], radii=[cfg.racket.radius],
-                                                    colors=[(*PLAN_RGB, 120)], fill_mode=rr.components.FillMode.Solid),
-            static=True)
-    rec.send_columns(PLAN_RACKET, indexes=[made], columns=rr.Cylinders3D.columns(
+    out.send(PLAN_RACKET, [made], rr.Cylinders3D.columns(
         centers=centres, quaternions=_quat_from_matrix(rotations)).partition(partition))
-    rec.log(PLAN_RACKET_VEL, rr.Arrows3D.from_fields(colors=[PLAN_RGB], radii=[0.004]), static=True)
-    rec.send_columns(PLAN_RACKET_VEL, indexes=[made], columns=rr.Arrows3D.columns(
+    out.send(PLAN_RACKET_VEL, [made], rr.Arrows3D.columns(
         origins=centres, vectors=RACKET_VEL_SCALE * np.array([p[1].racket_vel for p in plans]).reshape(-1, 3),
         labels=[f"{np.linalg.norm(p[1].racket_vel):.2f} m/s" for p in plans]).partition(partition))
 
@@ -415,7 +536,7 @@ def _series_styles(joints: list[str]) -> list[tuple[str, tuple]]:
     return styles
 
 
-def _log_joint_series(rec: rr.RecordingStream, static: _StaticScene, ep: Episode, times) -> None:
+def _log_joint_series(out: _Chunks, static: _StaticScene, ep: Episode, times) -> None:
     """Per joint: actual vs desired position and velocity, commanded torque between its limits."""
     import rerun as rr
 
@@ -425,15 +546,13 @@ def _log_joint_series(rec: rr.RecordingStream, static: _StaticScene, ep: Episode
     for root, _, _ in _SERIES:
         for j, joint in enumerate(static.scene.joint_names):
             # a (T, k) array is k series: one row of k scalars per tick
-            rec.send_columns(f"{root}/{joint}", indexes=[times],
-                             columns=rr.Scalars.columns(scalars=np.column_stack(values[root](j))))
+            out.send(f"{root}/{joint}", [times], rr.Scalars.columns(scalars=np.column_stack(values[root](j))))
     if len(ep.time):
         # a limit is constant: two rows, at the first and the last tick, draw its line
         ends = rr.TimeColumn(TIMELINE, duration=ep.time[[0, -1]])
         for j, joint in enumerate(static.scene.joint_names):
             limit = static.torque_limits[j]
-            rec.send_columns(f"{TORQUE}/{joint}/{LIMITS}", indexes=[ends],
-                             columns=rr.Scalars.columns(scalars=np.array([[limit, -limit]] * 2)))
+            out.send(f"{TORQUE}/{joint}/{LIMITS}", [ends], rr.Scalars.columns(scalars=np.array([[limit, -limit]] * 2)))
 
 
 def default_blueprint(n_cameras: int = 4):

@@ -33,7 +33,6 @@ class BrainLog:
     qd_des: list[np.ndarray] = field(default_factory=list)
     qdd_des: list[np.ndarray] = field(default_factory=list)
     torque: list[np.ndarray] = field(default_factory=list)
-    estimate: list[np.ndarray | None] = field(default_factory=list)   # filtered ball position now, when tracking
     # per delivered frame (capture-time order): the frame itself (its detections), the point triangulated from it
     # (None if none), and the filter's position and position covariance after it (None while not tracking)
     frames: list[Frame] = field(default_factory=list)
@@ -115,7 +114,6 @@ class Brain:
             log.qd_des.append(qd_des)
             log.qdd_des.append(qdd_des)
             log.torque.append(tau)
-            log.estimate.append(self.tracker.filter.position_at(t))
             if self.plan is not (log.plans[-1][1] if log.plans else None):
                 self._log_plan(t)
         return tau
