@@ -153,6 +153,8 @@ class StrategyConfig:
                                doc="hanging ball: triangulated points averaged before it is planned for")
     demonstration: str = _spec("models/demos/forehand.npz",
                                doc="strike demonstration, relative to the package root or absolute")
+    primitive: str = _spec("", doc="learned strike primitive file (wam-tt learn), absolute or relative to the "
+                                   "working directory; empty: the one imitated from the demonstration")
 
 
 @dataclass(frozen=True)
@@ -378,6 +380,11 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+
+
+def override(key: str, value: Any) -> str:
+    """The ``key=value`` override that sets `key` to `value` exactly (a string stays a string)."""
+    return f"{key}={_toml_value(value)}"
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:

@@ -48,7 +48,7 @@ class BrainLog:
 
 
 class Brain:
-    def __init__(self, cfg: Config, demo: Demonstration, task: str = "rally"):
+    def __init__(self, cfg: Config, demo: Demonstration, task: str = "rally", strike_weights: np.ndarray | None = None):
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         self.cfg, self.task = cfg, task
@@ -67,7 +67,8 @@ class Brain:
         self.supervisor = Supervisor(demo, self.planner, self.rest, dt,
                                      SupervisorParams(strike_time=s.strike_time,
                                                       return_time=s.return_time,
-                                                      goal_filter_time=s.goal_filter_time))
+                                                      goal_filter_time=s.goal_filter_time),
+                                     strike_weights=strike_weights)
         self.controller = InverseDynamicsController(self.robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd))
         self.plan: HittingPlan | None = None
         self.log = BrainLog()

@@ -28,6 +28,7 @@ import numpy as np
 from wam_tt.primitives.dmp import DMP
 from wam_tt.strategy.demonstration import Demonstration, eval_quintic, quintic_coefficients
 from wam_tt.strategy.hitting import HittingPlan, HittingPlanner
+from wam_tt.strategy.strike_primitive import StrikePrimitive
 
 STAGES = ("await", "swing_back", "strike", "follow_through", "return")
 
@@ -74,7 +75,7 @@ class SupervisorLog:
 
 class Supervisor:
     def __init__(self, demo: Demonstration, planner: HittingPlanner, rest: np.ndarray, control_dt: float,
-                 params: SupervisorParams | None = None):
+                 params: SupervisorParams | None = None, strike_weights: np.ndarray | None = None):
         self.params = params or SupervisorParams()
         self.planner = planner
         self.rest = np.asarray(rest, dtype=float)
@@ -88,6 +89,10 @@ class Supervisor:
         self.primitive = DMP(n, formulation="kober2010_safe", n_weights=self.params.n_weights, amplitude="unit")
         self.primitive.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike],
                                demo.qdd[strike])
+        if strike_weights is not None:
+            # a learned shape (wam-tt learn) in place of the imitated one
+            StrikePrimitive(strike_weights).check_shape(n, self.params.n_weights)
+            self.primitive.weights = strike_weights
         self.log = SupervisorLog()
         self.stage = "await"
         self.plan: HittingPlan | None = None
