@@ -54,3 +54,15 @@ def test_the_same_seed_gives_the_same_trial():
     ja, jb = a.to_json(), b.to_json()
     ja.pop("wall_s"), jb.pop("wall_s")
     assert json.dumps(ja, sort_keys=True) == json.dumps(jb, sort_keys=True)
+
+
+def test_a_ball_into_the_net_is_flagged_as_touching_it_before_the_hit():
+    from wam_tt.world.launcher import BallState
+
+    cfg = load()
+    # from the launcher's side, straight and low into the net (top at 0.9125 m): it never reaches the robot
+    into_net = BallState(pos=np.array([0.0, 1.2, 0.85]), vel=np.array([0.0, -5.0, 0.0]), spin=np.zeros(3))
+    result, _ = run_trial(cfg, "replay", 0, [into_net])
+    assert result.outcome == "missed" and result.extra["net_before_hit"]
+    # and a ball the robot returns is not
+    assert not run_trial(cfg, "launcher", 0)[0].extra["net_before_hit"]

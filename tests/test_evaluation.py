@@ -111,6 +111,11 @@ def test_summary_against_hand_computed_numbers():
     assert s["landing"]["error_mean_m"] == pytest.approx(sum(errors) / 3)
     assert s["sim_s"] == 8.0 and s["wall_s"] == 2.0
     assert evaluation.summarize([record(0, "missed")])["landing"] is None
+    # balls that touched the net before the hit (lets), and the return rate of the others
+    assert s["net_before_hit"] == 0 and s["return_rate_without_net_before_hit"]["value"] == 2 / 8
+    records[3]["net_before_hit"] = records[5]["net_before_hit"] = True
+    s = evaluation.summarize(records)
+    assert s["net_before_hit"] == 2 and s["return_rate_without_net_before_hit"]["value"] == 2 / 6
 
 
 class FakeBackend:

@@ -22,6 +22,8 @@ from wam_tt.perception import DelayLine, make_rig
 from wam_tt.strategy import demonstration
 from wam_tt.strategy.brain import Brain
 from wam_tt.strategy.hitting import speed_and_angle_error
+from wam_tt.strategy.strike_primitive import PrimitiveError, StrikePrimitive, load_primitive
+from wam_tt.strategy.supervisor import SupervisorParams
 from wam_tt.world import scene as scene_mod
 from wam_tt.world.judge import Judge, Verdict
 from wam_tt.world.launcher import BallState, Launcher, Replay, load_ball_states, trial_rng
@@ -95,7 +97,7 @@ scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
 
 
 @functools.lru_cache(maxsize=4)
-def _demonstration(path: str) -> demonstration.Demonstration:
+def load_demonstration(path: str) -> demonstration.Demonstration:
     p = Path(path)
     if not p.is_absolute():
         p = PACKAGE_ROOT / p
@@ -103,6 +105,28 @@ def _demonstration(path: str) -> demonstration.Demonstration:
         return demonstration.load(p)
     except ValueError as exc:
         raise ConfigError(f"strategy.demonstration: {exc}") from None
+
+
+@functools.lru_cache(maxsize=4)
+def configured_primitive(path: str) -> StrikePrimitive:
+    """The primitive file of `strategy.primitive` (absolute, or relative to the working directory)."""
+    try:
+        return load_primitive(path)
+    except PrimitiveError as exc:
+        raise ConfigError(f"strategy.primitive: {exc}") from None
+
+
+def check_primitive(cfg: Config) -> None:
+    """Raise ConfigError (one line) if `strategy.primitive` names a file that is missing, unreadable, or whose
+    weights do not fit the strike primitive (DoFs x weights): before a run starts, not in its first trial."""
+    if not cfg.strategy.primitive:
+        return
+    primitive = configured_primitive(cfg.strategy.primitive)
+    try:
+        primitive.check_shape(len(cfg.robot.rest_posture), SupervisorParams.n_weights,
+                              where=f"strategy.primitive '{cfg.strategy.primitive}'")
+    except PrimitiveError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def hanging_ball(cfg: Config, seed: int) -> tuple[np.ndarray, float]:
@@ -124,13 +148,25 @@ def initial_ball(cfg: Config, scenario: str, seed: int, ball_states: list[BallSt
 
 
 def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None = None,
-              keep_episode: bool = False) -> tuple[TrialResult, Episode | None]:
+              keep_episode: bool = False, primitive: StrikePrimitive | None = None
+              ) -> tuple[TrialResult, Episode | None]:
+    """One seeded trial. The strike primitive is `primitive` if given, else the file `strategy.primitive` if
+    set, else the one imitated from the demonstration."""
     wall0 = time.perf_counter()
     cfg = scenario_config(cfg, scenario)
     scene = scene_for(cfg)
     world = World(cfg, scene)
-    demo = _demonstration(cfg.strategy.demonstration)
-    brain = Brain(cfg, demo, task="hanging" if scenario == "hanging" else "rally")
+    demo = load_demonstration(cfg.strategy.demonstration)
+    if primitive is None and cfg.strategy.primitive:
+        primitive = configured_primitive(cfg.strategy.primitive)
+    if primitive is not None:
+        # the brain's config only: the world (and its compiled scene, cached per config) stays the same
+        cfg = primitive.apply(cfg)
+    try:
+        brain = Brain(cfg, demo, task="hanging" if scenario == "hanging" else "rally",
+                      strike_weights=primitive.weights if primitive is not None else None)
+    except PrimitiveError as exc:
+        raise ConfigError(f"strike primitive: {exc}") from None
     if scenario == "hanging":
         scene_mod.place_string(world.model, *hanging_ball(cfg, seed))
     world.reset(initial_ball(cfg, scenario, seed, ball_states), brain.rest)
@@ -230,6 +266,7 @@ class _HitMetrics:
         self.plan_at_hit = None
         self.peak_qd = 0.0
         self.limit_violation = 0.0
+        self.net_before_hit = False
         self._vel = np.zeros(6)
 
     def joints(self, q: np.ndarray, qd: np.ndarray, brain: Brain) -> None:
@@ -241,6 +278,9 @@ class _HitMetrics:
 
     def on_events(self, events, world: World, brain: Brain) -> None:
         for event in events:
+            if event.kind == "net" and self.plan_at_hit is None:
+                # the incoming ball touched the net before the robot could hit it (in a serve: a let)
+                self.net_before_hit = True
             if event.kind != "racket" or self.plan_at_hit is not None:
                 continue
             plan = brain.supervisor.plan
@@ -266,6 +306,7 @@ class _HitMetrics:
             "peak_joint_speed": self.peak_qd,
             "peak_desired_joint_acceleration": brain.peak_qdd_des,
             "joint_limit_violation_rad": max(self.limit_violation, 0.0),
+            "net_before_hit": self.net_before_hit,
             "plans": len(brain.supervisor.log.plans),
             "stages": [s.name for s in brain.supervisor.log.stages],
         }

@@ -33,6 +33,7 @@ import typer
 from wam_tt import config as config_mod
 from wam_tt import episode
 from wam_tt.config import Config, ConfigError
+from wam_tt.strategy.strike_primitive import StrikePrimitive
 from wam_tt.world.launcher import BallState, BallStateError, load_ball_states
 
 OUTCOMES = ("returned", "hit", "missed", "net", "out", "sim_error")
@@ -112,6 +113,8 @@ def summarize(records: list[dict], planned: int | None = None) -> dict:
         landing = {"count": len(errors), "error_median_m": float(np.median(e)),
                    "error_p95_m": float(np.percentile(e, 95)), "error_mean_m": float(e.mean()),
                    "error_max_m": float(e.max())}
+    # trials whose incoming ball touched the net before the racket could meet it (a let, in a serve)
+    clean = [r for r in records if not r.get("net_before_hit")]
     return {
         "trials": n,
         "planned": n if planned is None else planned,
@@ -120,6 +123,8 @@ def summarize(records: list[dict], planned: int | None = None) -> dict:
         "hit_rate": _rate(sum(bool(r["hit"]) for r in records), n),
         "return_rate": _rate(sum(bool(r["returned"]) for r in records), n),
         "outcomes": counts,
+        "net_before_hit": n - len(clean),
+        "return_rate_without_net_before_hit": _rate(sum(bool(r["returned"]) for r in clean), len(clean)),
         "landing": landing,
         "sim_s": float(sum(r["sim_s"] for r in records)),
         "wall_s": float(sum(r["wall_s"] for r in records)),
@@ -159,14 +164,20 @@ class RunSpec:
 
 
 def make_spec(scenario: str, trials: int, seed: int, config_file: Path | None = None,
-              overrides: list[str] | None = None, ball_states_file: Path | None = None) -> RunSpec:
-    """Validate the inputs of a run (raising EvalError in one line) and resolve its configuration."""
+              overrides: list[str] | None = None, ball_states_file: Path | None = None,
+              primitive_file: Path | None = None) -> RunSpec:
+    """Validate the inputs of a run (raising EvalError in one line) and resolve its configuration;
+    `primitive_file` (`--primitive`) sets `strategy.primitive` to its absolute path."""
     if trials < 1:
         raise EvalError(f"--trials must be at least 1, got {trials}")
     if seed < 0:
         raise EvalError(f"--seed must be non-negative, got {seed}")
+    overrides = list(overrides or [])
+    if primitive_file is not None:
+        overrides.append(config_mod.override("strategy.primitive", str(Path(primitive_file).resolve())))
     try:
-        cfg = episode.scenario_config(config_mod.load(config_file, overrides or []), scenario)
+        cfg = episode.scenario_config(config_mod.load(config_file, overrides), scenario)
+        episode.check_primitive(cfg)
         states, source = None, None
         if ball_states_file is not None and scenario != "replay":
             raise ConfigError("--ball-states is only used with --scenario replay")
@@ -189,13 +200,13 @@ def _json_default(value: Any) -> Any:
 
 
 def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, index: int, seed: int,
-            rrd: str | None = None, only_failures: bool = False) -> dict:
+            rrd: str | None = None, only_failures: bool = False, primitive: StrikePrimitive | None = None) -> dict:
     """One trial as its trials.jsonl record, recorded to the Rerun file `rrd` if given (only when the ball was
-    not returned, with `only_failures`), in the worker, so the episode never crosses processes. A crash inside a
-    trial is recorded as `sim_error`, not fatal."""
+    not returned, with `only_failures`), in the worker, so the episode never crosses processes; with the strike
+    `primitive` if given (a learning rollout). A crash inside a trial is recorded as `sim_error`, not fatal."""
     try:
         result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
-                                       keep_episode=rrd is not None)
+                                       keep_episode=rrd is not None, primitive=primitive)
         if rrd is not None and not (only_failures and result.returned):
             from wam_tt import recording  # rerun is imported only where a trial is recorded
 
@@ -687,13 +698,15 @@ def register(app: typer.Typer) -> None:
             "--rrd-first", min=0, help="Also record the first K trials as DIR/rrd/trial_<index>.rrd.")] = 0,
         rrd_failures: Annotated[bool, typer.Option(
             "--rrd-failures", help="Also record every trial whose ball was not returned.")] = False,
+        primitive: Annotated[Path | None, typer.Option(
+            "--primitive", help="Strike primitive file from wam-tt learn (sets strategy.primitive).")] = None,
     ) -> None:
         """Run N seeded trials (in parallel) and write trials.jsonl, summary.json, config.toml and figures."""
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         try:
-            spec = make_spec(scenario, trials, seed, config, set_, ball_states)
+            spec = make_spec(scenario, trials, seed, config, set_, ball_states, primitive)
             engine = make_backend(backend, workers, address)
         except EvalError as exc:
             _fail(str(exc))
@@ -730,6 +743,9 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"  hit rate    {_fmt_rate(s['hit_rate'])}")
         typer.echo(f"  return rate {_fmt_rate(s['return_rate'])}")
         typer.echo("  outcomes    " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v))
+        if s["net_before_hit"]:
+            typer.echo(f"  {s['net_before_hit']} incoming balls touched the net before the hit; return rate of the "
+                       f"others {_fmt_rate(s['return_rate_without_net_before_hit'])}")
         for key, figure in s["strike"].items():
             if isinstance(figure, dict):
                 typer.echo(f"  {key:32s} median {figure['median']:.4g}, p95 {figure['p95']:.4g}, "
