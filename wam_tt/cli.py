@@ -17,7 +17,7 @@ from typing import Annotated
 
 import typer
 
-from wam_tt import evaluation, recording
+from wam_tt import evaluation, learning, recording
 from wam_tt.config import ConfigError
 from wam_tt.world.launcher import BallStateError
 
@@ -26,6 +26,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 figures_app = typer.Typer(no_args_is_help=True, help="Regenerate the project's figures as PNG.")
 app.add_typer(figures_app, name="figures")
 evaluation.register(app)
+learning.register(app)
 recording.register(app)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML configuration file.")]
@@ -56,14 +57,21 @@ def trial(
     video: Annotated[Path | None, typer.Option("--video", help="Also render the episode to an MP4 file.")] = None,
     camera: Annotated[str, typer.Option(help="Scene camera of the video (overview, side).")] = "overview",
     slowdown: Annotated[float, typer.Option(help="Video slow-motion factor (4: four times longer).")] = 1.0,
+    primitive: Annotated[Path | None, typer.Option(
+        "--primitive", help="Strike primitive file from wam-tt learn (sets strategy.primitive).")] = None,
 ) -> None:
     """Run one seeded trial and print its outcome."""
+    from wam_tt import config as config_mod
     from wam_tt import episode
     from wam_tt.world.launcher import load_ball_states
 
     try:
-        cfg = _load_config(config, set_)
+        overrides = list(set_ or [])
+        if primitive is not None:
+            overrides.append(config_mod.override("strategy.primitive", str(primitive.resolve())))
+        cfg = _load_config(config, overrides)
         episode.scenario_config(cfg, scenario)
+        episode.check_primitive(cfg)
         states = None
         if ball_states is not None:
             if scenario != "replay":

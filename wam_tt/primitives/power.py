@@ -59,6 +59,27 @@ class PoWER:
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self._best: list[tuple[float, np.ndarray]] = []
 
+    def state(self) -> dict:
+        """Everything that determines the rest of a run, as arrays and a JSON string (for checkpoints)."""
+        import json
+
+        return {"theta": self.theta.copy(), "std": self.std.copy(),
+                "best_returns": np.array([w for w, _ in self._best], dtype=float),
+                "best_thetas": np.array([t for _, t in self._best], dtype=float).reshape(-1, self.theta.size),
+                "rng": json.dumps(self.rng.bit_generator.state)}
+
+    def restore(self, state: dict) -> None:
+        """Continue from `state()`: the same rollouts follow as after the run that saved it."""
+        import json
+
+        theta, std = np.asarray(state["theta"], dtype=float), np.asarray(state["std"], dtype=float)
+        if theta.shape != self.theta.shape or std.shape != self.std.shape:
+            raise ValueError(f"state has {theta.size} parameters, this learner {self.theta.size}")
+        self.theta, self.std = theta.copy(), std.copy()
+        thetas = np.asarray(state["best_thetas"], dtype=float).reshape(-1, self.theta.size)
+        self._best = [(float(w), t.copy()) for w, t in zip(state["best_returns"], thetas, strict=True)]
+        self.rng.bit_generator.state = json.loads(str(state["rng"]))
+
     def ask(self) -> np.ndarray:
         """Parameters of the next rollout: the current θ plus Gaussian exploration."""
         return self.theta + self.std * self.rng.standard_normal(self.theta.shape)

@@ -1,0 +1,93 @@
+"""Several `wam-tt learn` runs of one setting with different seeds, and their learning curve averaged.
+
+    python scripts/learning_runs.py --out out/learn/serves --runs 3 -- --scenario replay \\
+        --config configs/serves.toml --set table.cor=0.88 --meta --rollouts 200 --heldout 300
+
+Everything after `--` is passed to `wam-tt learn` (all but --out, --seed and --resume); run k learns with
+seed k into OUT/run<k> (an existing complete run is reused, an interrupted one resumed). Prints each run's
+held-out return rates before and after learning and their mean gain, and writes OUT/learning_curves.png:
+the per-iteration return and return rate of the explored rollouts, mean and range over the runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> int:
+    argv = sys.argv[1:]
+    learn_args = argv[argv.index("--") + 1:] if "--" in argv else []
+    own = argv[:argv.index("--")] if "--" in argv else argv
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--runs", type=int, default=3)
+    args = parser.parse_args(own)
+    summaries, curves = [], []
+    for k in range(args.runs):
+        out = args.out / f"run{k}"
+        if not (out / "summary.json").exists():
+            resume = ["--resume"] if (out / "checkpoint.npz").exists() else []
+            command = ["wam-tt", "learn", "--out", str(out), "--seed", str(k), *resume, *learn_args]
+            print("$", " ".join(command), flush=True)
+            if subprocess.run(command, check=False).returncode != 0:
+                return 1
+        summary = json.loads((out / "summary.json").read_text())
+        rows = [json.loads(line) for line in (out / "rollouts.jsonl").read_text().splitlines()]
+        summaries.append(summary)
+        curves.append(_per_iteration(rows))
+    print(f"\n{'run':>4} {'held-out trials':>16} {'before':>8} {'after':>8} {'gain [points]':>14}")
+    for k, s in enumerate(summaries):
+        print(f"{k:>4} {s['heldout_trials']:>16} {s['heldout_return_rate_before']:>8.1%} "
+              f"{s['heldout_return_rate_after']:>8.1%} {s['heldout_gain_points']:>+14.1f}")
+    gains = [s["heldout_gain_points"] for s in summaries]
+    print(f"mean gain {np.mean(gains):+.1f} points (min {min(gains):+.1f}, max {max(gains):+.1f}); "
+          f"target: at least +10")
+    _plot(args.out / "learning_curves.png", curves, summaries)
+    print("wrote", args.out / "learning_curves.png")
+    return 0
+
+
+def _per_iteration(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    iterations = sorted({r["iteration"] for r in rows})
+    ends = np.array([max(r["rollout"] for r in rows if r["iteration"] == i) + 1 for i in iterations])
+    ret = np.array([np.mean([r["return"] for r in rows if r["iteration"] == i]) for i in iterations])
+    rate = np.array([sum(r["returned"] for r in rows if r["iteration"] == i)
+                     / sum(r["trials"] for r in rows if r["iteration"] == i) for i in iterations])
+    return ends, ret, rate
+
+
+def _plot(path: Path, curves, summaries) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = min(len(c[0]) for c in curves)
+    x = curves[0][0][:n]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for idx, name, marker in ((1, "return", "o"), (2, "return rate", "s")):
+        values = np.array([c[idx][:n] for c in curves])
+        line, = ax.plot(x, values.mean(axis=0), marker + "-", label=f"{name} of the rollouts, mean of {len(curves)} runs")
+        ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.15)
+    before = np.mean([s["heldout_return_rate_before"] for s in summaries])
+    after = np.mean([s["heldout_return_rate_after"] for s in summaries])
+    ax.plot([x[-1]], [before], "v", markersize=11, label=f"held out, imitation only: {before:.1%} (mean)")
+    ax.plot([x[-1]], [after], "^", markersize=11, label=f"held out, learned: {after:.1%} (mean)")
+    ax.set_xlabel("rollouts")
+    ax.set_ylim(0, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("PoWER on the strike primitive: runs averaged (band: min to max)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,527 @@
+"""Learning on the robot: PoWER refines the strike primitive in simulation (`wam-tt learn`, docs/learning.md).
+
+As seed 002 did on the real WAM: the strike starts as the primitive imitated from the demonstration, and PoWER
+(`primitives.power`) improves it by trial and error. One rollout is the strike primitive with explored
+parameters θ + ε, played in `trials_per_rollout` seeded simulated trials of the chosen ball distribution; its
+return is the mean of `trial_return` over them. Rollouts of one iteration (`batch` of them) play the same trials
+(common random numbers: their returns differ by their parameters, not by their balls; with `fixed_trials` all
+rollouts of the run play the same trials, as PEGASUS does), run in parallel through
+`evaluation`'s backends (process pool or Ray), and are told to PoWER in rollout order, so a run is a pure
+function of its settings and seed, whatever the number of workers.
+
+θ is the strike DMP's shape weights (n_dofs x n_weights), and with `meta` also the nominal strike duration and
+the planner's landing target (x, y). Exploration: Gaussian, per DoF `exploration` times the RMS of that DoF's
+imitated weights (the DoFs' weights differ by a factor of ten), 0.05 s on the duration and 0.1 m on the target.
+
+After every iteration the run is checkpointed (`checkpoint.npz`: the learner's whole state, random generator
+included; `rollouts.jsonl`; `primitive.npz`, the current θ as a primitive file), so `--resume` continues an
+interrupted run to the result it would have had. At the end the held-out check plays the imitation-only
+primitive (the starting θ) and the learned one on the same `heldout` trials, whose seeds learning never used,
+and writes `summary.json` and `learning_curve.png`.
+
+Seeds: iteration m plays learning trials j = m k ... m k + k - 1 (with `fixed_trials` always j = 0 ... k - 1).
+Launcher and hanging trials draw learning trial j from evaluation.trial_seed(S, 2j) and held-out trial i from
+trial_seed(S, 2i + 1). A replayed trial's seed picks its record (seed modulo the record count), so for
+`replay` the records are shuffled with S once: the first `heldout` are the held-out set and learning cycles
+through the others; the two sets share no serve.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from wam_tt import config as config_mod
+from wam_tt import episode, evaluation
+from wam_tt.config import Config, ConfigError
+from wam_tt.primitives.power import PoWER
+from wam_tt.strategy.brain import Brain
+from wam_tt.strategy.strike_primitive import PrimitiveError, StrikePrimitive, load_primitive
+from wam_tt.world.launcher import BallState, BallStateError
+
+CHECKPOINT_FILE, ROLLOUTS_FILE, PRIMITIVE_FILE = "checkpoint.npz", "rollouts.jsonl", "primitive.npz"
+SETTINGS_FILE, CONFIG_FILE, SUMMARY_FILE = "learn.json", "config.toml", "summary.json"
+HELDOUT_FILE, CURVE_FILE = "heldout.jsonl", "learning_curve.png"
+
+# exploration of the meta-parameters (standard deviations) and the range they are kept in
+STRIKE_TIME_STD, TARGET_STD = 0.05, 0.1                          # [s], [m]
+STRIKE_TIME_RANGE = (0.2, 1.2)                                   # [s]
+TARGET_X_RANGE, TARGET_Y_RANGE = (-0.6, 0.6), (0.15, 1.2)        # [m]: inside the opponent's half
+
+# the trial return (trial_return)
+HIT_REWARD, RETURN_REWARD, LANDING_REWARD = 0.2, 0.5, 0.3
+LANDING_SCALE = 0.3          # [m] the landing term is exp(-d² / (2 LANDING_SCALE²))
+SPEED_ERROR_PENALTY = 0.2    # per unit relative racket-speed error at contact (capped at 1)
+SATURATION_PENALTY = 2.0     # per unit fraction of control steps with a saturated torque
+
+
+class LearnError(Exception):
+    """Bad input to a learning run, in one line; the command line exits with status 2."""
+
+
+def trial_return(record: dict) -> float:
+    """The return of one trial from the judge's record, in [0, 1]: 0.2 for hitting the ball, 0.5 more for
+    returning it onto the opponent's half, up to 0.3 more for landing near the target (Gaussian, 0.3 m), less
+    0.2 x the relative racket-speed error at contact (capped at 1) and 2 x the torque-saturation fraction;
+    floored at 0 (PoWER weighs rollouts by their returns, so they must not be negative)."""
+    r = HIT_REWARD * bool(record["hit"]) + RETURN_REWARD * bool(record["returned"])
+    if record["returned"] and record.get("landing_xy") is not None:
+        d = math.dist(record["landing_xy"], record["target_xy"])
+        r += LANDING_REWARD * math.exp(-d * d / (2.0 * LANDING_SCALE**2))
+    if record.get("racket_speed_error") is not None:
+        r -= SPEED_ERROR_PENALTY * min(float(record["racket_speed_error"]), 1.0)
+    r -= SATURATION_PENALTY * float(record.get("torque_saturation") or 0.0)
+    return max(r, 0.0)
+
+
+# ----------------------------------------------------------------------------------------------- the run
+
+@dataclass(frozen=True)
+class LearnSpec:
+    """What a learning run is: with the same spec, the same rollouts, checkpoints and result."""
+
+    cfg: Config                   # resolved for the scenario
+    scenario: str
+    seed: int
+    rollouts: int = 200
+    batch: int = 10               # rollouts per iteration: explored from the same θ, run in parallel
+    trials_per_rollout: int = 2
+    heldout: int = 200
+    exploration: float = 0.3      # σ of the shape weights / RMS of each DoF's imitated weights
+    meta: bool = False            # also learn the strike duration and the landing target
+    fixed_trials: bool = False    # every rollout plays the same trials (PEGASUS), not only those of an iteration
+    n_best: int = 10
+    variance_decay: float = 1.0
+    initial: StrikePrimitive | None = None   # start from this primitive instead of the imitated one
+    initial_source: str | None = None
+    ball_states: tuple[BallState, ...] | None = None
+    ball_states_source: str | None = None
+
+    def settings(self) -> dict:
+        """The run's settings as saved in learn.json (the config goes to config.toml)."""
+        head = {k: getattr(self, k) for k in ("scenario", "seed", "rollouts", "batch", "trials_per_rollout",
+                                              "heldout", "exploration", "meta", "fixed_trials", "n_best",
+                                              "variance_decay")}
+        if self.initial is not None:
+            head["initial"] = self.initial_source or ""
+            head["initial_sha256"] = _digest(self.initial.weights)
+        if self.ball_states is not None:
+            head["ball_states"] = self.ball_states_source or ""
+            head["ball_states_sha256"] = self.run_spec(0).ball_states_sha256
+        return head
+
+    def run_spec(self, trials: int) -> evaluation.RunSpec:
+        return evaluation.RunSpec(cfg=self.cfg, scenario=self.scenario, seed=self.seed, trials=max(trials, 1),
+                                  ball_states=self.ball_states, ball_states_source=self.ball_states_source)
+
+    # seeds (module docstring)
+    def _replay_order(self) -> np.ndarray:
+        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(0x1EA2,))).permutation(
+            len(self.ball_states))
+
+    def learning_seed(self, j: int) -> int:
+        if self.scenario == "replay":
+            order = self._replay_order()
+            return int(order[self.heldout + j % (len(order) - self.heldout)])
+        return evaluation.trial_seed(self.seed, 2 * j)
+
+    def heldout_seed(self, i: int) -> int:
+        if self.scenario == "replay":
+            return int(self._replay_order()[i])
+        return evaluation.trial_seed(self.seed, 2 * i + 1)
+
+
+def _digest(a: np.ndarray) -> str:
+    import hashlib
+
+    return hashlib.sha256(np.ascontiguousarray(a, dtype=float).tobytes()).hexdigest()
+
+
+def make_learn_spec(scenario: str, seed: int, config_file: Path | None = None, overrides: list[str] | None = None,
+                    ball_states_file: Path | None = None, primitive_file: Path | None = None,
+                    **settings: Any) -> LearnSpec:
+    """Validate a learning run's inputs (LearnError in one line) and resolve its configuration."""
+    try:
+        run = evaluation.make_spec(scenario, 1, seed, config_file, overrides, ball_states_file)
+    except evaluation.EvalError as exc:
+        raise LearnError(str(exc)) from None
+    for name, low in (("rollouts", 1), ("batch", 1), ("trials_per_rollout", 1), ("heldout", 1), ("n_best", 1)):
+        if name in settings and int(settings[name]) < low:
+            raise LearnError(f"--{name.replace('_', '-')} must be at least {low}, got {settings[name]}")
+    if "exploration" in settings and not float(settings["exploration"]) > 0:
+        raise LearnError(f"--exploration must be positive, got {settings['exploration']}")
+    if "variance_decay" in settings and not 0 < float(settings["variance_decay"]) <= 1:
+        raise LearnError(f"--variance-decay must lie in (0, 1], got {settings['variance_decay']}")
+    if run.cfg.strategy.primitive:
+        raise LearnError("learning starts from --primitive FILE, not from strategy.primitive")
+    initial = None
+    if primitive_file is not None:
+        try:
+            initial = load_primitive(primitive_file)
+            initial.check_shape(*_primitive_shape(run.cfg), where=f"--primitive '{primitive_file}'")
+        except PrimitiveError as exc:
+            raise LearnError(str(exc)) from None
+    spec = LearnSpec(cfg=run.cfg, scenario=scenario, seed=seed, initial=initial,
+                     initial_source=str(primitive_file) if primitive_file else None,
+                     ball_states=run.ball_states, ball_states_source=run.ball_states_source, **settings)
+    if scenario == "replay" and 2 * spec.heldout > len(spec.ball_states):
+        raise LearnError(f"--heldout {spec.heldout} leaves too few of the {len(spec.ball_states)} ball states "
+                         "to learn on (at most half may be held out)")
+    return spec
+
+
+def _primitive_shape(cfg: Config) -> tuple[int, int]:
+    return len(cfg.robot.rest_posture), episode.SupervisorParams.n_weights
+
+
+def imitated_primitive(cfg: Config) -> StrikePrimitive:
+    """The strike primitive imitated from the demonstration, with the config's meta-parameters."""
+    demo = episode.load_demonstration(cfg.strategy.demonstration)
+    weights = Brain(cfg, demo).supervisor.primitive.weights.reshape(_primitive_shape(cfg))
+    return StrikePrimitive(weights, strike_time=cfg.strategy.strike_time, target=tuple(cfg.strategy.target))
+
+
+class Parameters:
+    """θ as a flat vector (the weights, then [strike time, target x, target y] with meta), and back."""
+
+    def __init__(self, start: StrikePrimitive, cfg: Config, meta: bool, exploration: float):
+        self.shape = start.weights.shape
+        self.meta = meta
+        self.strike_time = start.strike_time if start.strike_time is not None else cfg.strategy.strike_time
+        self.target = start.target if start.target is not None else tuple(cfg.strategy.target)
+        rms = np.sqrt(np.mean(start.weights**2, axis=1))
+        std = np.repeat(exploration * np.maximum(rms, 1e-6), self.shape[1])
+        theta = start.weights.ravel()
+        if meta:
+            theta = np.concatenate([theta, [self.strike_time, *self.target]])
+            std = np.concatenate([std, [STRIKE_TIME_STD, TARGET_STD, TARGET_STD]])
+        self.theta0, self.variance = theta, std**2
+
+    def primitive(self, theta: np.ndarray) -> StrikePrimitive:
+        n = self.shape[0] * self.shape[1]
+        weights = np.asarray(theta[:n]).reshape(self.shape)
+        if not self.meta:
+            return StrikePrimitive(weights, self.strike_time, self.target)
+        strike_time, tx, ty = theta[n:n + 3]
+        return StrikePrimitive(weights, float(np.clip(strike_time, *STRIKE_TIME_RANGE)),
+                               (float(np.clip(tx, *TARGET_X_RANGE)), float(np.clip(ty, *TARGET_Y_RANGE))))
+
+
+@dataclass
+class LearnOutcome:
+    summary: dict | None       # None when interrupted before the held-out check
+    interrupted: bool
+    resumed_from: int          # rollouts done before this call
+    rollouts: list[dict]
+
+
+def learn(spec: LearnSpec, out: Path, backend, resume: bool = False,
+          on_progress: Callable[[str, int, int, list[dict]], None] | None = None) -> LearnOutcome:
+    """Run (or continue) the learning run `spec` in `out`; KeyboardInterrupt leaves the last checkpoint.
+
+    `on_progress(phase, done, total, rollouts)` is called after each iteration ("learn") and each batch of
+    held-out trials ("heldout").
+    """
+    start = spec.initial or imitated_primitive(spec.cfg)
+    params = Parameters(start, spec.cfg, spec.meta, spec.exploration)
+    power = PoWER(params.theta0, params.variance, n_best=spec.n_best, variance_decay=spec.variance_decay,
+                  rng=np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(0x90E5,))))
+    rollouts = _prepare_output(out, spec, resume, power)
+    resumed_from = len(rollouts)
+    backend.start()
+    try:
+        interrupted = False
+        try:
+            while len(rollouts) < spec.rollouts:
+                rollouts += _iteration(spec, params, power, backend, len(rollouts))
+                _checkpoint(out, spec, params, power, rollouts)
+                if on_progress:
+                    on_progress("learn", len(rollouts), spec.rollouts, rollouts)
+            summary = _heldout_check(spec, out, params, power.theta, backend, rollouts, on_progress)
+        except KeyboardInterrupt:
+            interrupted, summary = True, None
+        except (ConfigError, BallStateError) as exc:
+            raise LearnError(str(exc)) from None
+    finally:
+        backend.close()
+    return LearnOutcome(summary=summary, interrupted=interrupted, resumed_from=resumed_from, rollouts=rollouts)
+
+
+def _run_items(spec: LearnSpec, backend, items: list[tuple]) -> dict[int, dict]:
+    records = {}
+    for batch in backend.run(spec.run_spec(len(items)), items):
+        for rec in batch:
+            records[rec["index"]] = rec
+    return records
+
+
+def _iteration(spec: LearnSpec, params: Parameters, power: PoWER, backend, done: int) -> list[dict]:
+    """One iteration: `batch` explored rollouts from the current θ, run in parallel, told in order."""
+    n = min(spec.batch, spec.rollouts - done)
+    thetas = [power.ask() for _ in range(n)]
+    k, iteration = spec.trials_per_rollout, done // spec.batch
+    # common random numbers: the rollouts of one iteration (with fixed_trials, of the whole run) play the same
+    # k balls, so that their returns differ by their parameters and not by the balls they drew
+    first = 0 if spec.fixed_trials else iteration * k
+    seeds = [spec.learning_seed(first + t) for t in range(k)]
+    items = [((done + r) * k + t, seeds[t], None, False, params.primitive(theta))
+             for r, theta in enumerate(thetas) for t in range(k)]
+    records = _run_items(spec, backend, items)
+    rows = []
+    for r, theta in enumerate(thetas):
+        trials = [records[(done + r) * k + t] for t in range(k)]
+        value = float(np.mean([trial_return(rec) for rec in trials]))
+        power.tell(theta, value)
+        row = {"rollout": done + r, "iteration": iteration, "return": value,
+               "returned": sum(bool(rec["returned"]) for rec in trials), "hit": sum(bool(rec["hit"]) for rec in trials),
+               "trials": k, "seeds": [rec["seed"] for rec in trials], "outcomes": [rec["outcome"] for rec in trials]}
+        if spec.meta:
+            p = params.primitive(theta)
+            row["strike_time"], row["target"] = p.strike_time, list(p.target)
+        rows.append(row)
+    return rows
+
+
+def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.ndarray, backend,
+                   rollouts: list[dict], on_progress) -> dict:
+    """The imitation-only (starting) and the learned primitive on the same held-out trials, in one run."""
+    before, after = params.primitive(params.theta0), params.primitive(theta)
+    items = [(which * spec.heldout + i, spec.heldout_seed(i), None, False, primitive)
+             for which, primitive in enumerate((before, after)) for i in range(spec.heldout)]
+    records: dict[int, dict] = {}
+    chunk = max(spec.batch * spec.trials_per_rollout, 20)
+    for lo in range(0, len(items), chunk):
+        records.update(_run_items(spec, backend, items[lo:lo + chunk]))
+        if on_progress:
+            on_progress("heldout", len(records), len(items), rollouts)
+    results = {name: [records[which * spec.heldout + i] for i in range(spec.heldout)]
+               for which, name in enumerate(("before", "after"))}
+    lines = [json.dumps({"primitive": name, **rec}) for name, recs in results.items() for rec in recs]
+    evaluation._atomic_write(out / HELDOUT_FILE, ("\n".join(lines) + "\n").encode())
+    summary = _summary(spec, rollouts, results)
+    evaluation._atomic_write(out / SUMMARY_FILE, (json.dumps(summary, indent=2) + "\n").encode())
+    write_learning_curve(out / CURVE_FILE, rollouts, summary, title=f"{spec.scenario}, seed {spec.seed}")
+    return summary
+
+
+def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict]]) -> dict:
+    def rates(records: list[dict]) -> dict:
+        s = evaluation.summarize(records)
+        return {"return_rate": s["return_rate"], "hit_rate": s["hit_rate"], "outcomes": s["outcomes"],
+                "mean_return": float(np.mean([trial_return(r) for r in records])), "landing": s["landing"]}
+
+    before, after = rates(heldout["before"]), rates(heldout["after"])
+    # paired: the same trials with both primitives
+    gained = sum(a["returned"] and not b["returned"] for b, a in zip(heldout["before"], heldout["after"], strict=True))
+    lost = sum(b["returned"] and not a["returned"] for b, a in zip(heldout["before"], heldout["after"], strict=True))
+    return {
+        "rollouts": len(rollouts),
+        "trials_per_rollout": spec.trials_per_rollout,
+        "learning_trials": len(rollouts) * spec.trials_per_rollout,
+        "heldout_trials": spec.heldout,
+        "heldout_return_rate_before": before["return_rate"]["value"],
+        "heldout_return_rate_after": after["return_rate"]["value"],
+        "heldout_gain_points": 100.0 * (after["return_rate"]["value"] - before["return_rate"]["value"]),
+        "heldout_returned_only_after": gained,
+        "heldout_returned_only_before": lost,
+        "heldout_before": before,
+        "heldout_after": after,
+        "learning_curve": {"rollout": [r["rollout"] for r in rollouts], "return": [r["return"] for r in rollouts],
+                           "returned_fraction": [r["returned"] / r["trials"] for r in rollouts]},
+        "scenario": spec.scenario,
+        "seed": spec.seed,
+        "meta": spec.meta,
+    }
+
+
+# ----------------------------------------------------------------------------------------------- files
+
+def _prepare_output(out: Path, spec: LearnSpec, resume: bool, power: PoWER) -> list[dict]:
+    """Check `out` against the run and restore a checkpoint with `resume`; returns the rollouts so far."""
+    checkpoint = out / CHECKPOINT_FILE
+    if not resume:
+        if checkpoint.exists() or (out / SUMMARY_FILE).exists():
+            raise LearnError(f"'{out}' already holds a learning run; pass --resume to continue it or choose "
+                             "another --out")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            evaluation._atomic_write(out / SETTINGS_FILE, (json.dumps(spec.settings(), indent=2) + "\n").encode())
+            evaluation._atomic_write(out / CONFIG_FILE, config_mod.to_toml(spec.cfg).encode())
+        except OSError as exc:
+            raise LearnError(f"cannot write to '{out}': {exc.strerror}") from None
+        return []
+    if not checkpoint.exists():
+        raise LearnError(f"--resume: no checkpoint in '{out}' ({CHECKPOINT_FILE} is missing)")
+    try:
+        saved = json.loads((out / SETTINGS_FILE).read_text())
+        _, saved_cfg = evaluation.read_config_file(out / CONFIG_FILE)
+    except (OSError, ValueError, ConfigError, evaluation.EvalError) as exc:
+        raise LearnError(f"--resume: '{out}' has no readable {SETTINGS_FILE} and {CONFIG_FILE}: {exc}") from None
+    differences = [f"{k} {saved.get(k)!r} -> {v!r}" for k, v in spec.settings().items()
+                   if k != "rollouts" and saved.get(k) != v]
+    if saved_cfg != spec.cfg:
+        differences.append("the configuration")
+    if differences:
+        raise LearnError(f"--resume: '{out}' holds a learning run with other settings ({'; '.join(differences)})")
+    try:
+        with np.load(checkpoint, allow_pickle=False) as data:
+            state = {k: data[k] for k in data.files}
+        power.restore(state)
+        rollouts = [json.loads(line) for line in (out / ROLLOUTS_FILE).read_text().splitlines() if line]
+    except (OSError, ValueError, KeyError) as exc:
+        raise LearnError(f"--resume: the checkpoint in '{out}' cannot be read: {exc}") from None
+    done = int(state["done"])
+    if len(rollouts) < done:
+        raise LearnError(f"--resume: '{out}/{ROLLOUTS_FILE}' holds {len(rollouts)} rollouts, the checkpoint {done}")
+    if done > spec.rollouts:
+        raise LearnError(f"--resume: '{out}' has done {done} rollouts, more than --rollouts {spec.rollouts}")
+    if spec.rollouts != saved.get("rollouts"):
+        # more (or fewer, not below what was done) rollouts than first asked for: the held-out check is redone
+        (out / SUMMARY_FILE).unlink(missing_ok=True)
+        evaluation._atomic_write(out / SETTINGS_FILE, (json.dumps(spec.settings(), indent=2) + "\n").encode())
+    return rollouts[:done]
+
+
+def _checkpoint(out: Path, spec: LearnSpec, params: Parameters, power: PoWER, rollouts: list[dict]) -> None:
+    """The rollouts, then the learner's state, then the current primitive: each file written atomically; a
+    crash between them leaves a checkpoint that points at rollouts already on disk."""
+    text = "".join(json.dumps(r) + "\n" for r in rollouts)
+    evaluation._atomic_write(out / ROLLOUTS_FILE, text.encode())
+    tmp = out / f".{CHECKPOINT_FILE}.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(f, done=len(rollouts), **power.state())
+    tmp.replace(out / CHECKPOINT_FILE)
+    params.primitive(power.theta).save(out / PRIMITIVE_FILE, rollouts=len(rollouts), seed=spec.seed,
+                                       scenario=spec.scenario)
+
+
+def write_learning_curve(path: Path, rollouts: list[dict], summary: dict | None = None, title: str = "") -> None:
+    """Return and return rate of the explored rollouts over rollouts (per iteration), with the held-out
+    return rates of the imitation-only and the learned primitive."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    iterations = sorted({r["iteration"] for r in rollouts})
+    ends = [max(r["rollout"] for r in rollouts if r["iteration"] == i) + 1 for i in iterations]
+    ret = [np.mean([r["return"] for r in rollouts if r["iteration"] == i]) for i in iterations]
+    rate = [sum(r["returned"] for r in rollouts if r["iteration"] == i)
+            / sum(r["trials"] for r in rollouts if r["iteration"] == i) for i in iterations]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(ends, ret, "o-", label="mean return of the iteration's rollouts")
+    ax.plot(ends, rate, "s-", label="their return rate (ball returned)")
+    if summary:
+        x = ends[-1] if ends else 0
+        for key, marker, name in (("heldout_return_rate_before", "v", "imitation only"),
+                                  ("heldout_return_rate_after", "^", "learned")):
+            ax.plot([x], [summary[key]], marker, markersize=11, linestyle="none",
+                    label=f"held out, {name}: {summary[key]:.1%} of {summary['heldout_trials']}")
+    ax.set_xlabel("rollouts")
+    ax.set_ylim(0, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"PoWER on the strike primitive{': ' + title if title else ''}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    evaluation._save_figure(fig, path)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------------------------- command line
+
+def register(app: typer.Typer) -> None:
+    """Add the `learn` command to the `wam-tt` app."""
+
+    @app.command("learn")
+    def learn_command(
+        out: Annotated[Path, typer.Option("--out", help="Output directory of the learning run.")],
+        scenario: Annotated[str, typer.Option(help="launcher | hanging | replay: the ball distribution")] = "launcher",
+        rollouts: Annotated[int, typer.Option("--rollouts", help="Rollouts in all.")] = 200,
+        batch: Annotated[int, typer.Option("--batch", help="Rollouts per iteration, run in parallel.")] = 10,
+        trials_per_rollout: Annotated[int, typer.Option(
+            "--trials-per-rollout", help="Seeded trials a rollout's return is averaged over.")] = 2,
+        heldout: Annotated[int, typer.Option("--heldout", help="Held-out trials of the check at the end.")] = 200,
+        exploration: Annotated[float, typer.Option(
+            "--exploration", help="Exploration std of the shape weights / each DoF's weight RMS.")] = 0.3,
+        meta: Annotated[bool, typer.Option(
+            "--meta", help="Also learn the strike duration and the landing target.")] = False,
+        fixed_trials: Annotated[bool, typer.Option(
+            "--fixed-trials", help="Every rollout plays the same trials (else those of its iteration).")] = False,
+        n_best: Annotated[int, typer.Option("--n-best", help="Best rollouts PoWER's average keeps.")] = 10,
+        variance_decay: Annotated[float, typer.Option(
+            "--variance-decay", help="Exploration variance factor per rollout (1: constant).")] = 1.0,
+        primitive: Annotated[Path | None, typer.Option(
+            "--primitive", help="Start from this primitive file instead of the imitated one.")] = None,
+        seed: Annotated[int, typer.Option("--seed", help="Seed of exploration and trials.")] = 0,
+        resume: Annotated[bool, typer.Option("--resume", help="Continue the learning run in --out.")] = False,
+        workers: Annotated[int | None, typer.Option("--workers", help="Worker processes; default: all cores.")] = None,
+        backend: Annotated[str, typer.Option("--backend", help="local (process pool) | ray")] = "local",
+        address: Annotated[str | None, typer.Option("--address", help="Ray cluster address.")] = None,
+        config: Annotated[Path | None, typer.Option("--config", help="TOML configuration file.")] = None,
+        set_: Annotated[list[str] | None, typer.Option(
+            "--set", help="Override a config key: key=value (repeatable).")] = None,
+        ball_states: Annotated[Path | None, typer.Option(
+            "--ball-states", help="Real-ball states (JSON) for --scenario replay.")] = None,
+    ) -> None:
+        """Improve the strike primitive by PoWER; checkpoints in DIR, then a held-out check (summary.json)."""
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        try:
+            spec = make_learn_spec(scenario, seed, config, set_, ball_states, primitive, rollouts=rollouts,
+                                   batch=batch, trials_per_rollout=trials_per_rollout, heldout=heldout,
+                                   exploration=exploration, meta=meta, fixed_trials=fixed_trials, n_best=n_best,
+                                   variance_decay=variance_decay)
+            engine = evaluation.make_backend(backend, workers, address)
+        except (LearnError, evaluation.EvalError) as exc:
+            evaluation._fail(str(exc))
+        progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("{task.fields[info]}"), TimeRemainingColumn(),
+                            console=Console(stderr=True), transient=False)
+        tasks: dict[str, Any] = {}
+
+        def on_progress(phase: str, done: int, total: int, rows: list[dict]) -> None:
+            progress.start()
+            if phase not in tasks:
+                tasks[phase] = progress.add_task(phase, total=total, info="")
+            last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
+            info = (f"return {np.mean([r['return'] for r in last]):.3f}  returned "
+                    f"{sum(r['returned'] for r in last) / max(sum(r['trials'] for r in last), 1):.0%}"
+                    if phase == "learn" and last else "")
+            progress.update(tasks[phase], completed=done, info=info)
+
+        previous = signal.getsignal(signal.SIGTERM)
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+        t0 = time.perf_counter()
+        try:
+            result = learn(spec, out, engine, resume=resume, on_progress=on_progress)
+        except LearnError as exc:
+            progress.stop()
+            evaluation._fail(str(exc))
+        finally:
+            progress.stop()
+            signal.signal(signal.SIGTERM, previous)
+        if result.interrupted:
+            typer.echo(f"interrupted after {len(result.rollouts)} of {spec.rollouts} rollouts (checkpoint in {out}); "
+                       "continue with --resume", err=True)
+            raise typer.Exit(130)
+        s = result.summary
+        typer.echo(f"{s['rollouts']} rollouts x {spec.trials_per_rollout} trials ({result.resumed_from} resumed) "
+                   f"in {time.perf_counter() - t0:.1f} s on {engine.name} x{engine.workers}")
+        for name, key in (("imitation only", "heldout_before"), ("learned", "heldout_after")):
+            rate = s[key]["return_rate"]
+            typer.echo(f"  held out ({s['heldout_trials']} trials), {name:14s} return rate "
+                       f"{evaluation._fmt_rate(rate)}, mean return {s[key]['mean_return']:.3f}")
+        typer.echo(f"  gain {s['heldout_gain_points']:+.1f} points ({s['heldout_returned_only_after']} trials "
+                   f"returned only after learning, {s['heldout_returned_only_before']} only before)")
+        typer.echo(f"wrote {out} (primitive: {out / PRIMITIVE_FILE})")
