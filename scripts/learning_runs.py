@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wam_tt import learning
+
 
 def main() -> int:
     argv = sys.argv[1:]
@@ -40,7 +42,7 @@ def main() -> int:
         summary = json.loads((out / "summary.json").read_text())
         rows = [json.loads(line) for line in (out / "rollouts.jsonl").read_text().splitlines()]
         summaries.append(summary)
-        curves.append(_per_iteration(rows))
+        curves.append(learning.iteration_curve(rows))
     print(f"\n{'run':>4} {'held-out trials':>16} {'before':>8} {'after':>8} {'gain [points]':>14}")
     for k, s in enumerate(summaries):
         print(f"{k:>4} {s['heldout_trials']:>16} {s['heldout_return_rate_before']:>8.1%} "
@@ -51,15 +53,6 @@ def main() -> int:
     _plot(args.out / "learning_curves.png", curves, summaries)
     print("wrote", args.out / "learning_curves.png")
     return 0
-
-
-def _per_iteration(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    iterations = sorted({r["iteration"] for r in rows})
-    ends = np.array([max(r["rollout"] for r in rows if r["iteration"] == i) + 1 for i in iterations])
-    ret = np.array([np.mean([r["return"] for r in rows if r["iteration"] == i]) for i in iterations])
-    rate = np.array([sum(r["returned"] for r in rows if r["iteration"] == i)
-                     / sum(r["trials"] for r in rows if r["iteration"] == i) for i in iterations])
-    return ends, ret, rate
 
 
 def _plot(path: Path, curves, summaries) -> None:

@@ -404,6 +404,16 @@ def _checkpoint(out: Path, spec: LearnSpec, params: Parameters, power: PoWER, ro
                                        scenario=spec.scenario)
 
 
+def iteration_curve(rollouts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per iteration: the rollouts done at its end, its rollouts' mean return, and their trials' return rate."""
+    iterations = sorted({r["iteration"] for r in rollouts})
+    rows = [[r for r in rollouts if r["iteration"] == i] for i in iterations]
+    ends = np.array([max(r["rollout"] for r in group) + 1 for group in rows], dtype=int)
+    ret = np.array([np.mean([r["return"] for r in group]) for group in rows])
+    rate = np.array([sum(r["returned"] for r in group) / sum(r["trials"] for r in group) for group in rows])
+    return ends, ret, rate
+
+
 def write_learning_curve(path: Path, rollouts: list[dict], summary: dict | None = None, title: str = "") -> None:
     """Return and return rate of the explored rollouts over rollouts (per iteration), with the held-out
     return rates of the imitation-only and the learned primitive."""
@@ -412,16 +422,12 @@ def write_learning_curve(path: Path, rollouts: list[dict], summary: dict | None 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    iterations = sorted({r["iteration"] for r in rollouts})
-    ends = [max(r["rollout"] for r in rollouts if r["iteration"] == i) + 1 for i in iterations]
-    ret = [np.mean([r["return"] for r in rollouts if r["iteration"] == i]) for i in iterations]
-    rate = [sum(r["returned"] for r in rollouts if r["iteration"] == i)
-            / sum(r["trials"] for r in rollouts if r["iteration"] == i) for i in iterations]
+    ends, ret, rate = iteration_curve(rollouts)
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(ends, ret, "o-", label="mean return of the iteration's rollouts")
     ax.plot(ends, rate, "s-", label="their return rate (ball returned)")
     if summary:
-        x = ends[-1] if ends else 0
+        x = ends[-1] if len(ends) else 0
         for key, marker, name in (("heldout_return_rate_before", "v", "imitation only"),
                                   ("heldout_return_rate_after", "^", "learned")):
             ax.plot([x], [summary[key]], marker, markersize=11, linestyle="none",
