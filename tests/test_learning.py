@@ -202,3 +202,15 @@ def test_a_primitive_file_that_does_not_fit_stops_trial_and_eval_with_one_line(t
     _one_line_error(runner.invoke(app, ["eval", "--trials", "2", "--out", str(tmp_path / "ev"),
                                         "--primitive", str(wrong)]), "6x30")
     assert not (tmp_path / "ev").exists()
+
+
+def test_learning_recovers_a_strike_too_short_to_return_the_ball(tmp_path):
+    """Where the return depends on θ, PoWER finds it: a 0.25 s strike sends every launcher ball out (racket
+    speed error ~90 %); learning the meta-parameters lengthens it until the held-out balls come back."""
+    spec = learning.make_learn_spec("launcher", 0, overrides=["strategy.strike_time=0.25"], rollouts=20, batch=10,
+                                    trials_per_rollout=1, heldout=10, meta=True)
+    result = learning.learn(spec, tmp_path / "short", evaluation.LocalBackend(2))
+    s = result.summary
+    assert s["heldout_return_rate_before"] <= 0.1
+    assert s["heldout_return_rate_after"] >= s["heldout_return_rate_before"] + 0.5
+    assert load_primitive(tmp_path / "short" / learning.PRIMITIVE_FILE).strike_time > 0.3
