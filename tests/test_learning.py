@@ -4,6 +4,7 @@ the held-out check, and bad input (one line, exit 2)."""
 from __future__ import annotations
 
 import json
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -191,6 +192,12 @@ def test_bad_learning_input_is_one_line_and_status_2(learned_run, tmp_path):
     _one_line_error(runner.invoke(app, ["learn", "--out", str(tmp_path / "x"), "--rollouts", "0"]), "--rollouts")
     wrong = StrikePrimitive(np.zeros((7, 20))).save(tmp_path / "wrong.npz")
     _one_line_error(runner.invoke(app, ["learn", "--out", str(tmp_path / "y"), "--primitive", str(wrong)]), "7x20")
+    with socket.socket() as s:   # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    _one_line_error(runner.invoke(app, ["learn", "--out", str(tmp_path / "z"), *small, "--backend", "ray",
+                                        "--address", f"127.0.0.1:{port}"]), "Ray")
+    assert not (tmp_path / "z").exists()   # refused before any file was written
     assert _files(out) == before   # nothing of the existing run was touched
 
 

@@ -235,10 +235,15 @@ def learn(spec: LearnSpec, out: Path, backend, resume: bool = False,
     params = Parameters(start, spec.cfg, spec.meta, spec.exploration)
     power = PoWER(params.theta0, params.variance, n_best=spec.n_best, variance_decay=spec.variance_decay,
                   rng=np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(0x90E5,))))
-    rollouts = _prepare_output(out, spec, resume, power)
+    rollouts, write_settings = _prepare_output(out, spec, resume, power)
     resumed_from = len(rollouts)
-    backend.start()
     try:
+        backend.start()  # an unreachable Ray address fails here, before any file is written
+    except evaluation.EvalError as exc:
+        raise LearnError(str(exc)) from None
+    try:
+        if write_settings:
+            _write_settings(out, spec)
         interrupted = False
         try:
             while len(rollouts) < spec.rollouts:
@@ -345,20 +350,15 @@ def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict
 
 # ----------------------------------------------------------------------------------------------- files
 
-def _prepare_output(out: Path, spec: LearnSpec, resume: bool, power: PoWER) -> list[dict]:
-    """Check `out` against the run and restore a checkpoint with `resume`; returns the rollouts so far."""
+def _prepare_output(out: Path, spec: LearnSpec, resume: bool, power: PoWER) -> tuple[list[dict], bool]:
+    """Check `out` against the run, writing nothing, and restore a checkpoint with `resume`; returns the rollouts
+    so far and whether the run's settings must be (re)written."""
     checkpoint = out / CHECKPOINT_FILE
     if not resume:
         if checkpoint.exists() or (out / SUMMARY_FILE).exists():
             raise LearnError(f"'{out}' already holds a learning run; pass --resume to continue it or choose "
                              "another --out")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            evaluation._atomic_write(out / SETTINGS_FILE, (json.dumps(spec.settings(), indent=2) + "\n").encode())
-            evaluation._atomic_write(out / CONFIG_FILE, config_mod.to_toml(spec.cfg).encode())
-        except OSError as exc:
-            raise LearnError(f"cannot write to '{out}': {exc.strerror}") from None
-        return []
+        return [], True
     if not checkpoint.exists():
         raise LearnError(f"--resume: no checkpoint in '{out}' ({CHECKPOINT_FILE} is missing)")
     try:
@@ -384,11 +384,18 @@ def _prepare_output(out: Path, spec: LearnSpec, resume: bool, power: PoWER) -> l
         raise LearnError(f"--resume: '{out}/{ROLLOUTS_FILE}' holds {len(rollouts)} rollouts, the checkpoint {done}")
     if done > spec.rollouts:
         raise LearnError(f"--resume: '{out}' has done {done} rollouts, more than --rollouts {spec.rollouts}")
-    if spec.rollouts != saved.get("rollouts"):
-        # more (or fewer, not below what was done) rollouts than first asked for: the held-out check is redone
+    # more (or fewer, not below what was done) rollouts than first asked for: new settings, and a new check
+    return rollouts[:done], spec.rollouts != saved.get("rollouts")
+
+
+def _write_settings(out: Path, spec: LearnSpec) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
         (out / SUMMARY_FILE).unlink(missing_ok=True)
         evaluation._atomic_write(out / SETTINGS_FILE, (json.dumps(spec.settings(), indent=2) + "\n").encode())
-    return rollouts[:done]
+        evaluation._atomic_write(out / CONFIG_FILE, config_mod.to_toml(spec.cfg).encode())
+    except OSError as exc:
+        raise LearnError(f"cannot write to '{out}': {exc.strerror}") from None
 
 
 def _checkpoint(out: Path, spec: LearnSpec, params: Parameters, power: PoWER, rollouts: list[dict]) -> None:
