@@ -1,5 +1,6 @@
 """End to end: seeded trials of each scenario, the brain seeing only camera frames and its encoders."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -66,3 +67,15 @@ def test_a_ball_into_the_net_is_flagged_as_touching_it_before_the_hit():
     assert result.outcome == "missed" and result.extra["net_before_hit"]
     # and a ball the robot returns is not
     assert not run_trial(cfg, "launcher", 0)[0].extra["net_before_hit"]
+
+
+def test_a_long_serve_bouncing_at_the_plane_is_hit_on_a_plane_behind_it():
+    """Serve 826 bounces at y = -0.86 m, just before the hitting plane (-0.9 m): there it is at the table and on
+    the plane nearer the table it is still falling; on the fallback plane behind (-1.1 m) it has risen again."""
+    cfg = load(PACKAGE_ROOT / "configs" / "serves.toml")
+    result, _ = run_trial(cfg, "replay", 826)
+    assert result.returned
+    # without the planes to fall back on, the robot never gets a plan for it
+    bare = cfg.replace(strategy=dataclasses.replace(cfg.strategy, fallback_plane_offset=0.0))
+    result, _ = run_trial(bare, "replay", 826)
+    assert result.extra["plans"] == 0 and not result.hit

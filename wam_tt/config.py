@@ -136,7 +136,7 @@ class StrategyConfig:
                                        "MPI 10 rad/s")
     fallback_plane_offset: float = _spec(0.2, lo=0.0, hi=2.0,
                                          doc="when the ball cannot be hit on the plane, try this much nearer "
-                                             "the table [m] (0: no fallback)")
+                                             "the table, then this much farther from it [m] (0: no fallback)")
     min_time_to_hit: float = _spec(0.15, lo=0.0, doc="no new plan closer than this to the hit [s]")
     max_prediction_std: float = _spec(0.03, lo=0.0, lo_open=True,
                                       doc="an existing plan is only replaced from predictions this certain [m]")

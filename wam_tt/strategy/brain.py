@@ -145,14 +145,16 @@ class Brain:
     def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane.
 
-        A ball that cannot be hit there (out of reach, or only with a near-singular posture) is tried once more
-        on a plane nearer the table, where a ball that drops after its bounce is still higher.
+        A ball that cannot be hit there (out of reach, or only with a near-singular posture) is tried on a plane
+        nearer the table, where a ball that drops after its bounce is still higher, and then on one farther from
+        it, where a long ball that bounces near the plane has risen again.
         """
         if self._plane_y is not None:
             # one plane per ball: switching planes mid-swing would change the hitting time abruptly
             return self._plan_on(self._plane_y, t, q)[0]
         offset = self.cfg.strategy.fallback_plane_offset
-        planes = (self.hitting.plane_y, self.hitting.plane_y + offset) if offset > 0 else (self.hitting.plane_y,)
+        y = self.hitting.plane_y
+        planes = (y, y + offset, y - offset) if offset > 0 else (y,)
         for plane_y in planes:
             plan, infeasible = self._plan_on(plane_y, t, q)
             if plan is not None:
