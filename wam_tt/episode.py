@@ -116,6 +116,11 @@ def configured_primitive(path: str) -> StrikePrimitive:
         raise ConfigError(f"strategy.primitive: {exc}") from None
 
 
+def strike_shape(cfg: Config) -> tuple[int, int]:
+    """(DoFs, weights per DoF) of the strike primitive the brain of `cfg` learns from its demonstration."""
+    return len(cfg.robot.rest_posture), SupervisorParams.n_weights
+
+
 def check_primitive(cfg: Config) -> None:
     """Raise ConfigError (one line) if `strategy.primitive` names a file that is missing, unreadable, or whose
     weights do not fit the strike primitive (DoFs x weights): before a run starts, not in its first trial."""
@@ -123,8 +128,7 @@ def check_primitive(cfg: Config) -> None:
         return
     primitive = configured_primitive(cfg.strategy.primitive)
     try:
-        primitive.check_shape(len(cfg.robot.rest_posture), SupervisorParams.n_weights,
-                              where=f"strategy.primitive '{cfg.strategy.primitive}'")
+        primitive.check_shape(*strike_shape(cfg), where=f"strategy.primitive '{cfg.strategy.primitive}'")
     except PrimitiveError as exc:
         raise ConfigError(str(exc)) from None
 

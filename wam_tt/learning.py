@@ -167,7 +167,7 @@ def make_learn_spec(scenario: str, seed: int, config_file: Path | None = None, o
     if primitive_file is not None:
         try:
             initial = load_primitive(primitive_file)
-            initial.check_shape(*_primitive_shape(run.cfg), where=f"--primitive '{primitive_file}'")
+            initial.check_shape(*episode.strike_shape(run.cfg), where=f"--primitive '{primitive_file}'")
         except PrimitiveError as exc:
             raise LearnError(str(exc)) from None
     spec = LearnSpec(cfg=run.cfg, scenario=scenario, seed=seed, initial=initial,
@@ -179,14 +179,10 @@ def make_learn_spec(scenario: str, seed: int, config_file: Path | None = None, o
     return spec
 
 
-def _primitive_shape(cfg: Config) -> tuple[int, int]:
-    return len(cfg.robot.rest_posture), episode.SupervisorParams.n_weights
-
-
 def imitated_primitive(cfg: Config) -> StrikePrimitive:
     """The strike primitive imitated from the demonstration, with the config's meta-parameters."""
     demo = episode.load_demonstration(cfg.strategy.demonstration)
-    weights = Brain(cfg, demo).supervisor.primitive.weights.reshape(_primitive_shape(cfg))
+    weights = Brain(cfg, demo).supervisor.primitive.weights.reshape(episode.strike_shape(cfg))
     return StrikePrimitive(weights, strike_time=cfg.strategy.strike_time, target=tuple(cfg.strategy.target))
 
 
