@@ -79,3 +79,12 @@ def test_a_long_serve_bouncing_at_the_plane_is_hit_on_a_plane_behind_it():
     bare = cfg.replace(strategy=dataclasses.replace(cfg.strategy, fallback_plane_offset=0.0))
     result, _ = run_trial(bare, "replay", 826)
     assert result.extra["plans"] == 0 and not result.hit
+
+
+def test_a_serve_with_no_time_for_a_swing_back_is_struck_at_once_within_the_joint_ranges():
+    """Serve 917 leaves 0.2 s for a swing back; swung back that fast, the wrist (joint 6) overshot its range by
+    0.14 rad. With less than min_swing_back_time the arm strikes at once from rest, and stays in range."""
+    cfg = load(PACKAGE_ROOT / "configs" / "serves.toml")
+    result, _ = run_trial(cfg, "replay", 917)
+    assert result.extra["stages"][:2] == ["await", "strike"]
+    assert result.extra["joint_limit_violation_rad"] == 0.0 and result.returned

@@ -42,7 +42,9 @@ class SupervisorParams:
     freeze_before_hit: float = 0.02    # no re-targeting in the last moments [s]
     goal_filter_time: float = 0.04     # time constant of the goal filter on re-targeting [s]
     max_start_speed: float = 4.0       # fastest joint speed the swing back may hand over to the strike [rad/s]
-    min_swing_back_time: float = 0.15  # with less time than this before the strike, strike without one [s]
+    # with less time than this before the strike, strike without one [s]: a shorter swing back is so violent that
+    # the wrist overshot its range (serves: 0.15 s let a joint pass its range in 19 of 2,704 trials)
+    min_swing_back_time: float = 0.3
     min_reaim_time: float = 0.15       # the swing back is re-aimed at a new plan only this long before its end [s]
     n_weights: int = 30
 
