@@ -66,7 +66,8 @@ def _plot(path: Path, curves, summaries) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for idx, name, marker in ((1, "return", "o"), (2, "return rate", "s")):
         values = np.array([c[idx][:n] for c in curves])
-        line, = ax.plot(x, values.mean(axis=0), marker + "-", label=f"{name} of the rollouts, mean of {len(curves)} runs")
+        line, = ax.plot(x, values.mean(axis=0), marker + "-",
+                        label=f"{name} of the rollouts, mean of {len(curves)} runs")
         ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.15)
     before = np.mean([s["heldout_return_rate_before"] for s in summaries])
     after = np.mean([s["heldout_return_rate_after"] for s in summaries])

@@ -399,7 +399,7 @@ def make_backend(name: str, workers: int | None, address: str | None) -> LocalBa
 
 # ----------------------------------------------------------------------------------------------- output files
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "wb") as f:
         f.write(data)
@@ -528,7 +528,7 @@ def write_figures(out: Path, records: list[dict], cfg: Config) -> None:
     ax.set_title(f"{len(landed)} landings in {len(records)} trials")
     ax.legend(loc="lower right", fontsize=7)
     fig.tight_layout()
-    _save_figure(fig, out / LANDING_FILE)
+    save_figure(fig, out / LANDING_FILE)
 
     counts = summarize(records)["outcomes"]
     fig = Figure(figsize=(6.0, 3.5))
@@ -541,15 +541,15 @@ def write_figures(out: Path, records: list[dict], cfg: Config) -> None:
     ax.set_ylabel("trials")
     ax.set_title(f"outcomes of {len(records)} trials")
     fig.tight_layout()
-    _save_figure(fig, out / OUTCOMES_FILE)
+    save_figure(fig, out / OUTCOMES_FILE)
 
 
-def _save_figure(fig: Any, path: Path) -> None:
+def save_figure(fig: Any, path: Path) -> None:
     import io
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
-    _atomic_write(path, buf.getvalue())
+    atomic_write(path, buf.getvalue())
 
 
 # ----------------------------------------------------------------------------------------------- evaluate
@@ -603,7 +603,7 @@ def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resum
     try:
         try:
             out.mkdir(parents=True, exist_ok=True)
-            _atomic_write(out / CONFIG_FILE, config_text(spec).encode())
+            atomic_write(out / CONFIG_FILE, config_text(spec).encode())
             log = TrialLog(out / TRIALS_FILE, valid)
         except OSError as exc:
             raise EvalError(f"cannot write to '{out}': {exc.strerror}") from None
@@ -643,7 +643,7 @@ def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resum
             log.close()
             records.sort(key=lambda r: r["index"])
             summary = summarize(records, planned=spec.trials)
-            _atomic_write(out / SUMMARY_FILE, (json.dumps(summary, indent=2) + "\n").encode())
+            atomic_write(out / SUMMARY_FILE, (json.dumps(summary, indent=2) + "\n").encode())
             write_figures(out, records, spec.cfg)
     finally:
         backend.close()
@@ -653,7 +653,7 @@ def evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resum
 
 # ----------------------------------------------------------------------------------------------- command line
 
-def _fail(message: str) -> None:
+def fail(message: str) -> None:
     # the same one-line form as wam_tt.cli._fail (evaluation sits below cli and cannot import it)
     typer.echo(f"wam-tt: error: {message}", err=True)
     raise typer.Exit(2)
@@ -668,7 +668,7 @@ def _rates_text(records: list[dict]) -> str:
     return f"hit {hits / n:6.1%}  return {rets / n:6.1%}"
 
 
-def _fmt_rate(rate: dict) -> str:
+def format_rate(rate: dict) -> str:
     lo, hi = rate["ci95"]
     return f"{rate['value']:.3f} (95 % CI {lo:.3f}-{hi:.3f}, {rate['count']})"
 
@@ -709,7 +709,7 @@ def register(app: typer.Typer) -> None:
             spec = make_spec(scenario, trials, seed, config, set_, ball_states, primitive)
             engine = make_backend(backend, workers, address)
         except EvalError as exc:
-            _fail(str(exc))
+            fail(str(exc))
         progress = Progress(TextColumn("[bold]eval"), BarColumn(), MofNCompleteColumn(),
                             TextColumn("{task.fields[rates]}"), TimeRemainingColumn(),
                             console=Console(stderr=True), transient=False)
@@ -729,7 +729,7 @@ def register(app: typer.Typer) -> None:
                               rrd_failures=rrd_failures)
         except EvalError as exc:
             progress.stop()
-            _fail(str(exc))
+            fail(str(exc))
         finally:
             progress.stop()
             signal.signal(signal.SIGTERM, previous)
@@ -740,12 +740,12 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(130)
         typer.echo(f"{s['trials']} trials ({result.ran} run now, {result.resumed_from} resumed) in "
                    f"{result.elapsed_s:.1f} s on {engine.name} x{engine.workers}")
-        typer.echo(f"  hit rate    {_fmt_rate(s['hit_rate'])}")
-        typer.echo(f"  return rate {_fmt_rate(s['return_rate'])}")
+        typer.echo(f"  hit rate    {format_rate(s['hit_rate'])}")
+        typer.echo(f"  return rate {format_rate(s['return_rate'])}")
         typer.echo("  outcomes    " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v))
         if s["net_before_hit"]:
             typer.echo(f"  {s['net_before_hit']} incoming balls touched the net before the hit; return rate of the "
-                       f"others {_fmt_rate(s['return_rate_without_net_before_hit'])}")
+                       f"others {format_rate(s['return_rate_without_net_before_hit'])}")
         for key, figure in s["strike"].items():
             if isinstance(figure, dict):
                 typer.echo(f"  {key:32s} median {figure['median']:.4g}, p95 {figure['p95']:.4g}, "

@@ -28,6 +28,7 @@ through the others; the two sets share no serve.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import signal
@@ -283,7 +284,8 @@ def _iteration(spec: LearnSpec, params: Parameters, power: PoWER, backend, done:
         value = float(np.mean([trial_return(rec) for rec in trials]))
         power.tell(theta, value)
         row = {"rollout": done + r, "iteration": iteration, "return": value,
-               "returned": sum(bool(rec["returned"]) for rec in trials), "hit": sum(bool(rec["hit"]) for rec in trials),
+               "returned": sum(bool(rec["returned"]) for rec in trials),
+               "hit": sum(bool(rec["hit"]) for rec in trials),
                "trials": k, "seeds": [rec["seed"] for rec in trials], "outcomes": [rec["outcome"] for rec in trials]}
         if spec.meta:
             p = params.primitive(theta)
@@ -307,9 +309,9 @@ def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.nda
     results = {name: [records[which * spec.heldout + i] for i in range(spec.heldout)]
                for which, name in enumerate(("before", "after"))}
     lines = [json.dumps({"primitive": name, **rec}) for name, recs in results.items() for rec in recs]
-    evaluation._atomic_write(out / HELDOUT_FILE, ("\n".join(lines) + "\n").encode())
+    evaluation.atomic_write(out / HELDOUT_FILE, ("\n".join(lines) + "\n").encode())
     summary = _summary(spec, rollouts, results)
-    evaluation._atomic_write(out / SUMMARY_FILE, (json.dumps(summary, indent=2) + "\n").encode())
+    evaluation.atomic_write(out / SUMMARY_FILE, (json.dumps(summary, indent=2) + "\n").encode())
     write_learning_curve(out / CURVE_FILE, rollouts, summary, title=f"{spec.scenario}, seed {spec.seed}")
     return summary
 
@@ -388,8 +390,8 @@ def _write_settings(out: Path, spec: LearnSpec) -> None:
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / SUMMARY_FILE).unlink(missing_ok=True)
-        evaluation._atomic_write(out / SETTINGS_FILE, (json.dumps(spec.settings(), indent=2) + "\n").encode())
-        evaluation._atomic_write(out / CONFIG_FILE, config_mod.to_toml(spec.cfg).encode())
+        evaluation.atomic_write(out / SETTINGS_FILE, (json.dumps(spec.settings(), indent=2) + "\n").encode())
+        evaluation.atomic_write(out / CONFIG_FILE, config_mod.to_toml(spec.cfg).encode())
     except OSError as exc:
         raise LearnError(f"cannot write to '{out}': {exc.strerror}") from None
 
@@ -398,11 +400,10 @@ def _checkpoint(out: Path, spec: LearnSpec, params: Parameters, power: PoWER, ro
     """The rollouts, then the learner's state, then the current primitive: each file written atomically; a
     crash between them leaves a checkpoint that points at rollouts already on disk."""
     text = "".join(json.dumps(r) + "\n" for r in rollouts)
-    evaluation._atomic_write(out / ROLLOUTS_FILE, text.encode())
-    tmp = out / f".{CHECKPOINT_FILE}.tmp"
-    with open(tmp, "wb") as f:
-        np.savez(f, done=len(rollouts), **power.state())
-    tmp.replace(out / CHECKPOINT_FILE)
+    evaluation.atomic_write(out / ROLLOUTS_FILE, text.encode())
+    state = io.BytesIO()
+    np.savez(state, done=len(rollouts), **power.state())
+    evaluation.atomic_write(out / CHECKPOINT_FILE, state.getvalue())
     params.primitive(power.theta).save(out / PRIMITIVE_FILE, rollouts=len(rollouts), seed=spec.seed,
                                        scenario=spec.scenario)
 
@@ -442,7 +443,7 @@ def write_learning_curve(path: Path, rollouts: list[dict], summary: dict | None 
     ax.set_title(f"PoWER on the strike primitive{': ' + title if title else ''}")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    evaluation._save_figure(fig, path)
+    evaluation.save_figure(fig, path)
     plt.close(fig)
 
 
@@ -493,7 +494,7 @@ def register(app: typer.Typer) -> None:
                                    variance_decay=variance_decay)
             engine = evaluation.make_backend(backend, workers, address)
         except (LearnError, evaluation.EvalError) as exc:
-            evaluation._fail(str(exc))
+            evaluation.fail(str(exc))
         progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                             TextColumn("{task.fields[info]}"), TimeRemainingColumn(),
                             console=Console(stderr=True), transient=False)
@@ -516,7 +517,7 @@ def register(app: typer.Typer) -> None:
             result = learn(spec, out, engine, resume=resume, on_progress=on_progress)
         except LearnError as exc:
             progress.stop()
-            evaluation._fail(str(exc))
+            evaluation.fail(str(exc))
         finally:
             progress.stop()
             signal.signal(signal.SIGTERM, previous)
@@ -530,7 +531,7 @@ def register(app: typer.Typer) -> None:
         for name, key in (("imitation only", "heldout_before"), ("learned", "heldout_after")):
             rate = s[key]["return_rate"]
             typer.echo(f"  held out ({s['heldout_trials']} trials), {name:14s} return rate "
-                       f"{evaluation._fmt_rate(rate)}, mean return {s[key]['mean_return']:.3f}")
+                       f"{evaluation.format_rate(rate)}, mean return {s[key]['mean_return']:.3f}")
         typer.echo(f"  gain {s['heldout_gain_points']:+.1f} points ({s['heldout_returned_only_after']} trials "
                    f"returned only after learning, {s['heldout_returned_only_before']} only before)")
         typer.echo(f"wrote {out} (primitive: {out / PRIMITIVE_FILE})")

@@ -454,7 +454,8 @@ def _log_perception(out: _Chunks, cfg: Config, ep: Episode) -> None:
         centers=ep.filter_pos[tracking], half_sizes=SIGMAS * np.sqrt(np.maximum(variances, 0.0)),
         quaternions=_quat_from_matrix(axes)).partition(partition))
     if len(ep.innovation_time):
-        out.send(INNOVATION, [rr.TimeColumn(TIMELINE, duration=ep.innovation_time)], rr.Scalars.columns(scalars=ep.innovation))
+        out.send(INNOVATION, [rr.TimeColumn(TIMELINE, duration=ep.innovation_time)],
+                 rr.Scalars.columns(scalars=ep.innovation))
 
 
 def _quat_from_matrix(m: np.ndarray) -> np.ndarray:

@@ -48,7 +48,8 @@ class BrainLog:
 
 
 class Brain:
-    def __init__(self, cfg: Config, demo: Demonstration, task: str = "rally", strike_weights: np.ndarray | None = None):
+    def __init__(self, cfg: Config, demo: Demonstration, task: str = "rally",
+                 strike_weights: np.ndarray | None = None):
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         self.cfg, self.task = cfg, task
