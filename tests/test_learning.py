@@ -4,6 +4,7 @@ the held-out check, and bad input (one line, exit 2)."""
 from __future__ import annotations
 
 import json
+import os
 import socket
 from pathlib import Path
 
@@ -221,3 +222,14 @@ def test_learning_recovers_a_strike_too_short_to_return_the_ball(tmp_path):
     assert s["heldout_return_rate_before"] <= 0.1
     assert s["heldout_return_rate_after"] >= s["heldout_return_rate_before"] + 0.5
     assert load_primitive(tmp_path / "short" / learning.PRIMITIVE_FILE).strike_time > 0.3
+
+
+def test_a_rewritten_primitive_file_is_read_again(tmp_path):
+    from wam_tt.episode import configured_primitive
+
+    path = tmp_path / "p.npz"
+    StrikePrimitive(np.zeros((7, 30)), strike_time=0.5).save(path)
+    assert configured_primitive(str(path)).strike_time == 0.5
+    StrikePrimitive(np.zeros((7, 30)), strike_time=0.6).save(path)
+    os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 10**9))  # a coarse clock still sees it
+    assert configured_primitive(str(path)).strike_time == 0.6

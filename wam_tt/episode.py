@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -107,9 +108,18 @@ def load_demonstration(path: str) -> demonstration.Demonstration:
         raise ConfigError(f"strategy.demonstration: {exc}") from None
 
 
-@functools.lru_cache(maxsize=4)
 def configured_primitive(path: str) -> StrikePrimitive:
-    """The primitive file of `strategy.primitive` (absolute, or relative to the working directory)."""
+    """The primitive file of `strategy.primitive` (absolute, or relative to the working directory), read again
+    when it has changed: `wam-tt learn` rewrites its primitive.npz after every iteration."""
+    try:
+        stamp = os.stat(path).st_mtime_ns
+    except OSError:
+        stamp = None   # missing: load_primitive says so
+    return _load_configured_primitive(path, stamp)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_configured_primitive(path: str, stamp: int | None) -> StrikePrimitive:
     try:
         return load_primitive(path)
     except PrimitiveError as exc:
