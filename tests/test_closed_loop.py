@@ -69,6 +69,29 @@ def test_a_ball_into_the_net_is_flagged_as_touching_it_before_the_hit():
     assert not run_trial(cfg, "launcher", 0)[0].extra["net_before_hit"]
 
 
+def test_a_ball_that_would_not_bounce_on_the_robots_half_is_flagged_long():
+    from wam_tt.world.launcher import BallState
+
+    cfg = load()
+
+    def bounced_on_robots_half(episode):   # MuJoCo's own contacts, before any racket contact
+        for event in episode.verdict.events:
+            if event.kind == "racket":
+                return False
+            if event.kind == "table" and event.pos[1] < 0:
+                return True
+        return False
+
+    # fast and flat from the launcher's side: over the net and past the robot's end of the table
+    too_long = BallState(pos=np.array([0.0, 1.6, 1.0]), vel=np.array([0.0, -9.0, 2.2]), spin=np.zeros(3))
+    result, episode = run_trial(cfg, "replay", 0, [too_long], keep_episode=True)
+    assert result.extra["long_ball"] and not bounced_on_robots_half(episode)
+    result, episode = run_trial(cfg, "launcher", 0, keep_episode=True)
+    assert result.extra["long_ball"] is False and bounced_on_robots_half(episode)
+    assert run_trial(cfg.replace(trial=dataclasses.replace(cfg.trial, duration=0.5)), "hanging", 0
+                     )[0].extra["long_ball"] is None
+
+
 def test_a_long_serve_bouncing_at_the_plane_is_hit_on_a_plane_behind_it():
     """Serve 826 bounces at y = -0.86 m, just before the hitting plane (-0.9 m): there it is at the table and on
     the plane nearer the table it is still falling; on the fallback plane behind (-1.1 m) it has risen again."""

@@ -116,6 +116,15 @@ def test_summary_against_hand_computed_numbers():
     records[3]["net_before_hit"] = records[5]["net_before_hit"] = True
     s = evaluation.summarize(records)
     assert s["net_before_hit"] == 2 and s["return_rate_without_net_before_hit"]["value"] == 2 / 6
+    # long balls (would not have bounced on the robot's half) leave the playable ones; None (hanging) is playable
+    assert s["long_balls"] == 0 and s["playable"] == 6
+    records[0]["long_ball"], records[6]["long_ball"], records[7]["long_ball"] = True, True, None
+    s = evaluation.summarize(records)
+    returned = [i for i, r in enumerate(records) if r["returned"]]
+    playable = [i for i in range(8) if i not in (0, 3, 5, 6)]
+    assert s["long_balls"] == 2 and s["playable"] == len(playable) == 4
+    assert s["return_rate_of_playable"]["count"] == len(set(returned) & set(playable))
+    assert s["return_rate_of_playable"]["value"] == len(set(returned) & set(playable)) / 4
 
 
 class FakeBackend:

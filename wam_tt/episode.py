@@ -18,6 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from wam_tt import ballistics
 from wam_tt.config import Config, ConfigError
 from wam_tt.perception import DelayLine, make_rig
 from wam_tt.strategy import demonstration
@@ -161,6 +162,16 @@ def initial_ball(cfg: Config, scenario: str, seed: int, ball_states: list[BallSt
     return BallState(pos=anchor - np.array([0.0, 0.0, length]), vel=np.zeros(3), spin=np.zeros(3))
 
 
+def is_long_ball(cfg: Config, ball: BallState) -> bool:
+    """Whether the incoming ball, left alone, never bounces on the robot's half: a fault of whoever sent it.
+
+    From the true initial state with the analytic flight and bounce model (it follows MuJoCo's ball to
+    millimetres over a flight, reference/ball.md); the net is not in it (a ball into the net is `net_before_hit`).
+    """
+    bounces = ballistics.propagate_state(ball.pos, ball.vel, ball.spin, 2.0, ballistics.from_config(cfg))[3]
+    return not any(b.position[1] < 0.0 for b in bounces)
+
+
 def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None = None,
               keep_episode: bool = False, primitive: StrikePrimitive | None = None
               ) -> tuple[TrialResult, Episode | None]:
@@ -183,7 +194,8 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         raise ConfigError(f"strike primitive: {exc}") from None
     if scenario == "hanging":
         scene_mod.place_string(world.model, *hanging_ball(cfg, seed))
-    world.reset(initial_ball(cfg, scenario, seed, ball_states), brain.rest)
+    ball = initial_ball(cfg, scenario, seed, ball_states)
+    world.reset(ball, brain.rest)
     judge = Judge(scene)
     rig = make_rig(cfg, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xCA,))))
     occluders = Occluders(world.model, world.data, scene.ball_body)
@@ -240,7 +252,9 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         hit_time_s=verdict.hit_time, racket_velocity_error=metrics.racket_velocity_error,
         prediction_error_m=_prediction_error(plan, verdict, truth),
         sim_s=world.time, wall_s=time.perf_counter() - wall0,
-        extra=metrics.summary(brain, verdict))
+        extra={**metrics.summary(brain, verdict),
+               # None where no ball comes in (the hanging ball)
+               "long_ball": is_long_ball(cfg, ball) if scenario != "hanging" else None})
     episode = None
     if keep_episode:
         log = brain.log

@@ -115,6 +115,8 @@ def summarize(records: list[dict], planned: int | None = None) -> dict:
                    "error_max_m": float(e.max())}
     # trials whose incoming ball touched the net before the racket could meet it (a let, in a serve)
     clean = [r for r in records if not r.get("net_before_hit")]
+    # ... and those whose ball, left alone, would never have bounced on the robot's half (the sender's fault)
+    playable = [r for r in clean if not r.get("long_ball")]
     return {
         "trials": n,
         "planned": n if planned is None else planned,
@@ -125,6 +127,9 @@ def summarize(records: list[dict], planned: int | None = None) -> dict:
         "outcomes": counts,
         "net_before_hit": n - len(clean),
         "return_rate_without_net_before_hit": _rate(sum(bool(r["returned"]) for r in clean), len(clean)),
+        "long_balls": sum(bool(r.get("long_ball")) for r in records),
+        "playable": len(playable),
+        "return_rate_of_playable": _rate(sum(bool(r["returned"]) for r in playable), len(playable)),
         "landing": landing,
         "sim_s": float(sum(r["sim_s"] for r in records)),
         "wall_s": float(sum(r["wall_s"] for r in records)),
@@ -746,6 +751,9 @@ def register(app: typer.Typer) -> None:
         if s["net_before_hit"]:
             typer.echo(f"  {s['net_before_hit']} incoming balls touched the net before the hit; return rate of the "
                        f"others {format_rate(s['return_rate_without_net_before_hit'])}")
+        if s["long_balls"]:
+            typer.echo(f"  {s['long_balls']} incoming balls would not have bounced on the robot's half (long); "
+                       f"return rate of the {s['playable']} playable balls {format_rate(s['return_rate_of_playable'])}")
         for key, figure in s["strike"].items():
             if isinstance(figure, dict):
                 typer.echo(f"  {key:32s} median {figure['median']:.4g}, p95 {figure['p95']:.4g}, "
