@@ -135,6 +135,9 @@ def test_a_learning_run_writes_its_files_and_summary(learned_run):
     held = [json.loads(line) for line in (out / learning.HELDOUT_FILE).read_text().splitlines()]
     assert [h["primitive"] for h in held] == ["before", "before", "after", "after"]
     assert [h["seed"] for h in held] == [spec.heldout_seed(0), spec.heldout_seed(1)] * 2
+    # default launcher balls are all playable: no lets, no long balls
+    assert s["heldout_before"]["playable"] == 2 and s["heldout_before"]["return_rate_of_playable"]["value"] == (
+        s["heldout_return_rate_before"])
     assert (out / learning.CURVE_FILE).stat().st_size > 10_000
     # the learned primitive moved away from the imitated one, and plays through --primitive
     assert not np.allclose(load_primitive(out / learning.PRIMITIVE_FILE).weights,

@@ -319,8 +319,11 @@ def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.nda
 def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict]]) -> dict:
     def rates(records: list[dict]) -> dict:
         s = evaluation.summarize(records)
+        # the balls no stroke can return (lets, long balls) bound what learning can gain: kept beside the rate
         return {"return_rate": s["return_rate"], "hit_rate": s["hit_rate"], "outcomes": s["outcomes"],
-                "mean_return": float(np.mean([trial_return(r) for r in records])), "landing": s["landing"]}
+                "mean_return": float(np.mean([trial_return(r) for r in records])), "landing": s["landing"],
+                "net_before_hit": s["net_before_hit"], "long_balls": s["long_balls"], "playable": s["playable"],
+                "return_rate_of_playable": s["return_rate_of_playable"]}
 
     before, after = rates(heldout["before"]), rates(heldout["after"])
     # paired: the same trials with both primitives
@@ -531,7 +534,8 @@ def register(app: typer.Typer) -> None:
         for name, key in (("imitation only", "heldout_before"), ("learned", "heldout_after")):
             rate = s[key]["return_rate"]
             typer.echo(f"  held out ({s['heldout_trials']} trials), {name:14s} return rate "
-                       f"{evaluation.format_rate(rate)}, mean return {s[key]['mean_return']:.3f}")
+                       f"{evaluation.format_rate(rate)}, mean return {s[key]['mean_return']:.3f}; of the "
+                       f"{s[key]['playable']} playable {evaluation.format_rate(s[key]['return_rate_of_playable'])}")
         typer.echo(f"  gain {s['heldout_gain_points']:+.1f} points ({s['heldout_returned_only_after']} trials "
                    f"returned only after learning, {s['heldout_returned_only_before']} only before)")
         typer.echo(f"wrote {out} (primitive: {out / PRIMITIVE_FILE})")
