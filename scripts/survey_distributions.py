@@ -9,7 +9,8 @@ N seeded trials of the imitation-only primitive, as `wam-tt eval` does, and sort
 - let: the incoming ball touched the net first (`net_before_hit`);
 - long: left alone it would not have bounced on the robot's half (`long_ball`): the sender's fault;
 - no plan: a playable ball that never got a hitting plan (out of reach, or no feasible stroke);
-- bad prediction: struck at a plan whose ball was more than 3 cm from the true ball at the hit;
+- bad prediction: struck at a plan whose ball was more than 3 cm from the true ball at the hit (or planned with
+  no error known: not blamed on the stroke);
 - execution: struck at a plan within 3 cm and still missed, or hit but not returned.
 
 A stroke (shape weights, strike duration, landing target: what `wam-tt learn` changes) can act only on the last
