@@ -86,9 +86,10 @@ def render_episode(cfg: Config, result: TrialResult, episode: Episode, path: str
         raise VideoError(f"slowdown and fps must be positive (got slowdown {slowdown}, fps {fps})")
     if width % 2 or height % 2:
         raise VideoError(f"video width and height must be even (got {width} x {height})")
-    ffmpeg_path()  # fail before rendering anything
     times = frame_times(episode.time, slowdown, fps)
     job = _job(cfg, result, episode, times, camera, width, height, path, fps)
+    # after the request's own checks (a bad request is named first on any machine), before rendering anything
+    ffmpeg_path()
     _run(job)
     return job.path
 
