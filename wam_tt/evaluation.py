@@ -674,6 +674,9 @@ def _rates_text(records: list[dict]) -> str:
 
 
 def format_rate(rate: dict) -> str:
+    """A `_rate` as text; a rate of no trials (every ball a let, say) has no value and says so."""
+    if rate["value"] is None:
+        return "- (no trials)"
     lo, hi = rate["ci95"]
     return f"{rate['value']:.3f} (95 % CI {lo:.3f}-{hi:.3f}, {rate['count']})"
 
