@@ -69,6 +69,22 @@ def test_a_ball_into_the_net_is_flagged_as_touching_it_before_the_hit():
     assert not run_trial(cfg, "launcher", 0)[0].extra["net_before_hit"]
 
 
+def test_a_net_touch_after_the_bounce_on_the_robots_half_is_not_a_let():
+    # a missed ball the arm (not the racket: no hit) knocks back into the net was counted as a let
+    from wam_tt.episode import _HitMetrics
+    from wam_tt.world.judge import Event
+
+    def flag(*kinds_and_y):
+        metrics = _HitMetrics()
+        metrics.on_events([Event(0.1 * i, kind, (0.0, y, 0.8), (0.0, -5.0, 0.0))
+                           for i, (kind, y) in enumerate(kinds_and_y)], None, None)
+        return metrics.net_before_hit
+
+    assert flag(("table", 0.8), ("net", 0.0))                   # bounced on the sender's half, then the net
+    assert not flag(("table", 0.8), ("table", -0.9), ("net", 0.0))  # after the bounce on the robot's half
+    assert flag(("net", 0.0))                                     # a net touch on the way in is a let
+
+
 def test_a_ball_that_would_not_bounce_on_the_robots_half_is_flagged_long():
     from wam_tt.world.launcher import BallState
 

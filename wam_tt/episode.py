@@ -295,6 +295,7 @@ class _HitMetrics:
         self.peak_qd = 0.0
         self.limit_violation = 0.0
         self.net_before_hit = False
+        self._incoming = True  # until the ball bounces on the robot's half or meets the racket
         self._vel = np.zeros(6)
 
     def joints(self, q: np.ndarray, qd: np.ndarray, brain: Brain) -> None:
@@ -306,11 +307,15 @@ class _HitMetrics:
 
     def on_events(self, events, world: World, brain: Brain) -> None:
         for event in events:
-            if event.kind == "net" and self.plan_at_hit is None:
-                # the incoming ball touched the net before the robot could hit it (in a serve: a let)
+            if event.kind == "net" and self._incoming:
+                # the incoming ball touched the net before the robot could hit it (in a serve: a let); a missed
+                # ball knocked back by the arm into the net is not one
                 self.net_before_hit = True
+            if event.kind == "table" and event.pos[1] < 0.0:
+                self._incoming = False
             if event.kind != "racket" or self.plan_at_hit is not None:
                 continue
+            self._incoming = False
             plan = brain.supervisor.plan
             self.plan_at_hit = plan
             m, d = world.model, world.data
