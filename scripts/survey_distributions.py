@@ -2,8 +2,9 @@
 
     python scripts/survey_distributions.py [--trials 200] [--workers 2] [--only NAME ...] [--json]
 
-For each named distribution (below: launcher boxes, the default first, and the real serves on both tables) it runs
-N seeded trials of the imitation-only primitive, as `wam-tt eval` does, and sorts every trial into one class:
+For each named distribution (below: launcher boxes, the default first; the fast topspin balls of
+configs/fast_topspin.toml; the real serves on both tables) it runs N seeded trials of the imitation-only
+primitive, as `wam-tt eval` does, and sorts every trial into one class:
 
 - returned;
 - let: the incoming ball touched the net first (`net_before_hit`);
@@ -29,7 +30,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 from wam_tt import evaluation
 from wam_tt.episode import PACKAGE_ROOT
 
-SERVES = PACKAGE_ROOT / "configs" / "serves.toml"
+CONFIGS = PACKAGE_ROOT / "configs"
 
 #: name -> (what it is, launcher overrides); velocities [m/s], spins [rad/s] (+x spin on a ball flying -y is topspin)
 DISTRIBUTIONS: dict[str, tuple[str, list[str]]] = {
@@ -48,9 +49,12 @@ DISTRIBUTIONS: dict[str, tuple[str, list[str]]] = {
                                                   "launcher.velocity_max=[0.3,-4.6,4.3]"]),
     "short": ("3.8-4.2 m/s: bounce mid-table and drop before the hitting plane",
               ["launcher.velocity_min=[-0.3,-4.2,3.0]", "launcher.velocity_max=[0.3,-3.8,3.4]"]),
+    "fast-topspin": ("13.0-13.5 m/s, topspin 90-110: configs/fast_topspin.toml", []),
     "serves": ("the real serves, configs/serves.toml (table e_n 0.97)", []),
     "serves-ittf": ("the real serves on the ITTF table (e_n 0.88)", ["table.cor=0.88"]),
 }
+#: the distributions that start from a configuration file of configs/ rather than default.toml
+CONFIG_FILES = {"fast-topspin": "fast_topspin.toml", "serves": "serves.toml", "serves-ittf": "serves.toml"}
 
 CLASSES = ("returned", "let", "long", "no plan", "bad prediction", "execution")
 
@@ -71,8 +75,9 @@ def classify(record: dict) -> str:
 
 
 def survey(name: str, trials: int, workers: int) -> dict:
-    serves = name.startswith("serves")
-    spec = evaluation.make_spec("replay" if serves else "launcher", trials, 0, config_file=SERVES if serves else None,
+    config_file = CONFIG_FILES.get(name)
+    spec = evaluation.make_spec("replay" if name.startswith("serves") else "launcher", trials, 0,
+                                config_file=CONFIGS / config_file if config_file else None,
                                 overrides=DISTRIBUTIONS[name][1])
     records = [r for batch in evaluation.LocalBackend(workers, inline=False).run(spec, spec.items(range(trials)))
                for r in batch]
