@@ -76,7 +76,7 @@ def _plot(path: Path, curves, summaries) -> None:
     ax.set_xlabel("rollouts")
     ax.set_ylim(0, 1.05)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="best", fontsize=8)
     ax.set_title("PoWER on the strike primitive: runs averaged (band: min to max)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

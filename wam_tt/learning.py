@@ -442,7 +442,7 @@ def write_learning_curve(path: Path, rollouts: list[dict], summary: dict | None 
     ax.set_xlabel("rollouts")
     ax.set_ylim(0, 1.05)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="best", fontsize=8)
     ax.set_title(f"PoWER on the strike primitive{': ' + title if title else ''}")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
