@@ -127,7 +127,6 @@ def test_summary_against_hand_computed_numbers():
     assert s["return_rate_of_playable"]["value"] == len(set(returned) & set(playable)) / 4
 
 
-
 def test_a_rate_of_no_trials_prints_as_such():
     # every ball a let (a fast, low launcher): the rate of the others has no value, and eval must still print
     records = [record(i, "missed") for i in range(3)]
@@ -138,6 +137,7 @@ def test_a_rate_of_no_trials_prints_as_such():
     assert evaluation.format_rate(s["return_rate_of_playable"]) == "- (no trials)"
     upper = evaluation.wilson_interval(0, 3)[1]
     assert evaluation.format_rate(s["return_rate"]) == f"0.000 (95 % CI 0.000-{upper:.3f}, 0)"
+
 
 class FakeBackend:
     """Hand-made records in trial order, optionally a KeyboardInterrupt after `stop_after` of them."""

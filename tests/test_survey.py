@@ -33,7 +33,7 @@ def _record(**kw) -> dict:
     (_record(long_ball=True, plans=0), "long"),
     (_record(plans=0, prediction_error_m=None), "no plan"),
     (_record(prediction_error_m=0.031), "bad prediction"),
-    (_record(prediction_error_m=None), "bad prediction"),           # planned, but no error known: not counted as the stroke's
+    (_record(prediction_error_m=None), "bad prediction"),           # planned, no error known: not the stroke's
     (_record(prediction_error_m=0.029), "execution"),
     (_record(long_ball=None), "execution"),                         # hanging ball: no incoming ball to be long
 ])
