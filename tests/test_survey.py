@@ -54,6 +54,7 @@ def test_the_survey_runs_and_its_classes_add_up_to_the_trials():
 
 
 def test_a_bad_trial_count_ends_with_one_line_and_status_2():
-    out = subprocess.run([sys.executable, str(SCRIPT), "--trials", "0"], capture_output=True, text=True, cwd=ROOT)
+    out = subprocess.run([sys.executable, str(SCRIPT), "--trials", "0"], capture_output=True, text=True, cwd=ROOT,
+                         check=False)
     assert out.returncode == 2
     assert "--trials must be at least 1" in out.stderr.strip().splitlines()[-1]
