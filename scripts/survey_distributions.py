@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from typing import NamedTuple
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -32,29 +33,37 @@ from wam_tt.episode import PACKAGE_ROOT
 
 CONFIGS = PACKAGE_ROOT / "configs"
 
-#: name -> (what it is, launcher overrides); velocities [m/s], spins [rad/s] (+x spin on a ball flying -y is topspin)
-DISTRIBUTIONS: dict[str, tuple[str, list[str]]] = {
-    "default": ("the MPI-like ball gun of default.toml", []),
-    "wide": ("vx ±0.9: balls to both sides", ["launcher.velocity_min=[-0.9,-5.4,3.2]",
-                                              "launcher.velocity_max=[0.9,-5.0,3.5]"]),
-    "topspin": ("topspin 40-80", ["launcher.spin_min=[40,-10,-10]", "launcher.spin_max=[80,10,10]"]),
-    "sidespin": ("side spin ±50", ["launcher.spin_min=[10,-10,-50]", "launcher.spin_max=[40,10,50]"]),
-    "rally": ("6.0-6.5 m/s with topspin 30-60 (the real rally balls' median spin is 54)",
-              ["launcher.velocity_min=[-0.3,-6.5,2.4]", "launcher.velocity_max=[0.3,-6.0,2.9]",
-               "launcher.spin_min=[30,-10,-10]", "launcher.spin_max=[60,10,10]"]),
-    "fast": ("8.2-8.6 m/s, flat", ["launcher.velocity_min=[-0.3,-8.6,1.6]", "launcher.velocity_max=[0.3,-8.2,1.9]"]),
-    "fast-high": ("8.3-8.9 m/s, higher: many fly long", ["launcher.velocity_min=[-0.3,-8.9,2.0]",
-                                                           "launcher.velocity_max=[0.3,-8.3,2.4]"]),
-    "high": ("4.6-5.0 m/s, lobbed (vz 3.9-4.3)", ["launcher.velocity_min=[-0.3,-5.0,3.9]",
-                                                  "launcher.velocity_max=[0.3,-4.6,4.3]"]),
-    "short": ("3.8-4.2 m/s: bounce mid-table and drop before the hitting plane",
-              ["launcher.velocity_min=[-0.3,-4.2,3.0]", "launcher.velocity_max=[0.3,-3.8,3.4]"]),
-    "fast-topspin": ("13.0-13.5 m/s, topspin 90-110: configs/fast_topspin.toml", []),
-    "serves": ("the real serves, configs/serves.toml (table e_n 0.97)", []),
-    "serves-ittf": ("the real serves on the ITTF table (e_n 0.88)", ["table.cor=0.88"]),
+class Distribution(NamedTuple):
+    what: str
+    overrides: list[str]              # on top of the configuration file
+    config_file: str | None = None    # of configs/; None: default.toml
+    scenario: str = "launcher"
+
+
+#: velocities [m/s], spins [rad/s] (+x spin on a ball flying -y is topspin)
+DISTRIBUTIONS: dict[str, Distribution] = {
+    "default": Distribution("the MPI-like ball gun of default.toml", []),
+    "wide": Distribution("vx ±0.9: balls to both sides", ["launcher.velocity_min=[-0.9,-5.4,3.2]",
+                                                          "launcher.velocity_max=[0.9,-5.0,3.5]"]),
+    "topspin": Distribution("topspin 40-80", ["launcher.spin_min=[40,-10,-10]", "launcher.spin_max=[80,10,10]"]),
+    "sidespin": Distribution("side spin ±50", ["launcher.spin_min=[10,-10,-50]", "launcher.spin_max=[40,10,50]"]),
+    "rally": Distribution("6.0-6.5 m/s with topspin 30-60 (the real rally balls' median spin is 54)",
+                          ["launcher.velocity_min=[-0.3,-6.5,2.4]", "launcher.velocity_max=[0.3,-6.0,2.9]",
+                           "launcher.spin_min=[30,-10,-10]", "launcher.spin_max=[60,10,10]"]),
+    "fast": Distribution("8.2-8.6 m/s, flat", ["launcher.velocity_min=[-0.3,-8.6,1.6]",
+                                               "launcher.velocity_max=[0.3,-8.2,1.9]"]),
+    "fast-high": Distribution("8.3-8.9 m/s, higher: many fly long", ["launcher.velocity_min=[-0.3,-8.9,2.0]",
+                                                                     "launcher.velocity_max=[0.3,-8.3,2.4]"]),
+    "high": Distribution("4.6-5.0 m/s, lobbed (vz 3.9-4.3)", ["launcher.velocity_min=[-0.3,-5.0,3.9]",
+                                                              "launcher.velocity_max=[0.3,-4.6,4.3]"]),
+    "short": Distribution("3.8-4.2 m/s: bounce mid-table and drop before the hitting plane",
+                          ["launcher.velocity_min=[-0.3,-4.2,3.0]", "launcher.velocity_max=[0.3,-3.8,3.4]"]),
+    "fast-topspin": Distribution("13.0-13.5 m/s, topspin 90-110: configs/fast_topspin.toml", [],
+                                 "fast_topspin.toml"),
+    "serves": Distribution("the real serves, configs/serves.toml (table e_n 0.97)", [], "serves.toml", "replay"),
+    "serves-ittf": Distribution("the real serves on the ITTF table (e_n 0.88)", ["table.cor=0.88"], "serves.toml",
+                                "replay"),
 }
-#: the distributions that start from a configuration file of configs/ rather than default.toml
-CONFIG_FILES = {"fast-topspin": "fast_topspin.toml", "serves": "serves.toml", "serves-ittf": "serves.toml"}
 
 CLASSES = ("returned", "let", "long", "no plan", "bad prediction", "execution")
 
@@ -75,10 +84,9 @@ def classify(record: dict) -> str:
 
 
 def survey(name: str, trials: int, workers: int) -> dict:
-    config_file = CONFIG_FILES.get(name)
-    spec = evaluation.make_spec("replay" if name.startswith("serves") else "launcher", trials, 0,
-                                config_file=CONFIGS / config_file if config_file else None,
-                                overrides=DISTRIBUTIONS[name][1])
+    d = DISTRIBUTIONS[name]
+    spec = evaluation.make_spec(d.scenario, trials, 0, config_file=CONFIGS / d.config_file if d.config_file else None,
+                                overrides=d.overrides)
     records = [r for batch in evaluation.LocalBackend(workers, inline=False).run(spec, spec.items(range(trials)))
                for r in batch]
     counts = dict.fromkeys(CLASSES, 0)
@@ -109,7 +117,7 @@ def main() -> None:
         rate = row["return_rate_of_playable"]
         print(f"{name:12s} {row['return_rate']:9.1%} {row['playable']:9d} "
               f"{'-' if rate is None else f'{rate:.1%}':>9s}  "
-              + "  ".join(f"{row['classes'][c]:14d}" for c in CLASSES[1:]) + f"   {DISTRIBUTIONS[name][0]}")
+              + "  ".join(f"{row['classes'][c]:14d}" for c in CLASSES[1:]) + f"   {DISTRIBUTIONS[name].what}")
 
 
 if __name__ == "__main__":
