@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wam_tt import belief
 from wam_tt import config as config_mod
 from wam_tt.camera_model import Frame, cameras_from_config
 from wam_tt.package_data import DATA_DIR
@@ -120,7 +121,7 @@ def _bounced_on_robot_half(pos, vel, cfg) -> bool:
 
 def replay_brain(cfg: config_mod.Config, flight: Flight, plane_y: float, lead_times=LEAD_TIMES) -> dict:
     """The brain side: frames in delivery order; predictions asked at crossing time − lead."""
-    tracker = Tracker(cfg)
+    tracker = Tracker(belief.of(cfg))
     frames = sorted(flight.frames, key=lambda f: f.delivery_time)
     queries = sorted(((flight.crossing_time - lead, lead) for lead in lead_times), reverse=True)
     pred: dict[float, tuple[float, float] | None] = {}

@@ -10,7 +10,7 @@ import dataclasses
 
 import pytest
 
-from wam_tt import ballistics, config
+from wam_tt import ballistics, belief, config
 from wam_tt.episode import load_demonstration
 from wam_tt.strategy.brain import Brain
 from wam_tt.strategy.hitting import HittingParams
@@ -60,7 +60,7 @@ def test_every_ball_model_field_is_the_configured_value():
 
 def test_the_brains_ball_model_is_built_from_the_configuration():
     cfg = config.load(overrides=[config.override(k, v) for k, v in BALL_MODEL_VALUES.items()])
-    brain = Brain(cfg, load_demonstration(cfg.strategy.demonstration, cfg.robot.model))
+    brain = Brain(belief.of(cfg), load_demonstration(cfg.strategy.demonstration, cfg.robot.model))
     expected = ballistics.from_config(cfg)
     # the planner and the filter predict with the very model of the configuration
     assert brain.ball_model == expected
@@ -82,7 +82,7 @@ def test_planner_and_stages_have_no_tunables_of_their_own():
 def test_the_brains_planner_and_stages_use_every_configured_value():
     cfg = config.load(overrides=[config.override(f"strategy.{k}", list(v) if isinstance(v, tuple) else v)
                                  for k, v in STRATEGY_VALUES.items()])
-    brain = Brain(cfg, load_demonstration(cfg.strategy.demonstration, cfg.robot.model))
+    brain = Brain(belief.of(cfg), load_demonstration(cfg.strategy.demonstration, cfg.robot.model))
     used = {}
     for params in (brain.planner.params, brain.supervisor.params):
         for f in dataclasses.fields(params):

@@ -1,11 +1,9 @@
 """The rule of honesty at run time: the brain's torques are a function of what it is given (the time, its
 encoder readings, the camera frames as delivered) and of its own side of the configuration alone.
 
-A trial's brain inputs are recorded, then replayed into a fresh Brain built from a configuration whose world-only
-keys (the simulator's solver, the cameras' faults and delays, the ball gun, the hanging ball's string) are
-scrambled: the torques must be the same, bit for bit. The keys the brain reads as its belief (the ball and table
-model, the camera calibration, the arm and racket) are today the world's values as well; the split of belief and
-truth will let this test scramble those too.
+A trial's brain inputs are recorded, then replayed into a fresh Brain built from a configuration whose world side
+(the simulator's solver, the cameras' faults and delays, the ball gun, the hanging ball's string, and the whole
+`realism` section from which the world draws its truth) is scrambled: the torques must be the same, bit for bit.
 """
 
 from __future__ import annotations
@@ -15,6 +13,7 @@ import copy
 import numpy as np
 import pytest
 
+from wam_tt import belief
 from wam_tt import config as config_mod
 from wam_tt import episode
 from wam_tt.strategy.brain import Brain
@@ -50,7 +49,7 @@ def _record(monkeypatch, cfg, scenario: str, seed: int) -> list[tuple]:
 
     def recording_tick(self, t, q, qd, frames, keep_log=False):
         frames = list(frames)
-        given = (t, q.copy(), qd.copy(), copy.deepcopy(frames))
+        given = (t, q.copy(), None if qd is None else qd.copy(), copy.deepcopy(frames))
         tau = tick(self, t, q, qd, frames, keep_log)
         calls.append((*given, np.array(tau, copy=True)))
         return tau
@@ -63,9 +62,10 @@ def _record(monkeypatch, cfg, scenario: str, seed: int) -> list[tuple]:
 
 def _replay(cfg, scenario: str, calls: list[tuple]) -> np.ndarray:
     cfg = episode.scenario_config(cfg, scenario)
-    brain = Brain(cfg, episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model),
-                  task="hanging" if scenario == "hanging" else "rally")
-    return np.array([brain.tick(t, q.copy(), qd.copy(), copy.deepcopy(frames)) for t, q, qd, frames, _ in calls])
+    brain = Brain(belief.of(cfg), episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model),
+                  belief.task_of(cfg, scenario))
+    return np.array([brain.tick(t, q.copy(), None if qd is None else qd.copy(), copy.deepcopy(frames))
+                     for t, q, qd, frames, _ in calls])
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wam_tt import ballistics, config
+from wam_tt import ballistics, belief, config
 from wam_tt.camera_model import Frame
 from wam_tt.perception import BallFilter, Point3, Tracker
 from wam_tt.world.launcher import Launcher
@@ -69,7 +69,7 @@ def _through_the_bounce(cfg, flight, lead):
     """Replay a flight's frames to the brain: the crossing it predicts once the estimate is `lead` before the true
     bounce, and the filter's velocity error against MuJoCo's at each fused frame after the bounce."""
     t_bounce = _bounce_time(flight)
-    tracker = Tracker(cfg)
+    tracker = Tracker(belief.of(cfg))
     before, after = None, []
     for f in sorted(flight.frames, key=lambda f: f.delivery_time):
         filt = tracker.filter
@@ -112,7 +112,7 @@ def test_velocity_right_after_the_bounce_matches_mujoco(cfg, flights):
 
 def _replay_errors(cfg, flight, drop):
     """Filter position error against truth at every fused frame, with detections removed by ``drop``."""
-    tracker = Tracker(cfg)
+    tracker = Tracker(belief.of(cfg))
     errs = []
     for f in sorted(flight.frames, key=lambda f: f.delivery_time):
         kept = tuple(m for m in f.detections if not drop(m))
@@ -200,7 +200,7 @@ def test_racket_contact_uses_the_configured_blade_thickness(cfg, thickness):
     normal = np.array([0.0, 1.0, 0.3]) / np.linalg.norm([0.0, 1.0, 0.3])
     reach = model.radius + thickness / 2   # centre-to-mid-plane distance at first touch
     for gap, touches in ((reach - 0.002, True), (reach + 0.002, False)):
-        tracker = Tracker(cfg)
+        tracker = Tracker(belief.of(cfg))
         _, pts = _points(model, ball, 0.0, c.time - 0.03, 0.0005, np.random.default_rng(9))
         for p in pts:
             tracker.filter.update(p)

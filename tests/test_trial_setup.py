@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam_tt import config
+from wam_tt import belief, config
 from wam_tt.episode import load_demonstration, run_trial
 from wam_tt.strategy.brain import Brain
 
 
 def _brain(cfg):
-    return Brain(cfg, load_demonstration(cfg.strategy.demonstration, cfg.robot.model))
+    return Brain(belief.of(cfg), load_demonstration(cfg.strategy.demonstration, cfg.robot.model))
 
 
 def test_brains_of_one_arm_share_one_robot_model_and_another_mount_gets_its_own():

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 if TYPE_CHECKING:
+    from wam_tt.belief import Belief
     from wam_tt.config import Config
 
 __all__ = [
@@ -686,8 +687,9 @@ def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: 
     return None
 
 
-def from_config(cfg: Config) -> BallModel:
-    """The analytic model with the same constants as the configured scene (buoyancy as the scene has it)."""
+def from_config(cfg: Config | Belief) -> BallModel:
+    """The analytic model with the constants of a configuration (the scene's nominal ones, buoyancy as the
+    scene has it) or of the robot's belief (its model of the ball)."""
     return BallModel(
         radius=cfg.ball.radius, mass=cfg.ball.mass, drag_k=cfg.ball.drag_k, magnus=cfg.ball.magnus,
         gravity=cfg.physics.gravity, air_density=cfg.physics.air_density, buoyancy=cfg.ball.buoyancy,

@@ -230,6 +230,10 @@ class PerceptionConfig:
     height: int = _spec(480, lo=16, hi=8192, doc="image height [px]")
     focal_length: float = _spec(400.0, lo=1.0, lo_open=True, doc="pinhole focal length [px], at width x height")
     pixel_noise: float = _spec(0.5, lo=0.0, doc="std of the detected ball centre, per image axis [px]")
+    # wide lenses have k1 of 1e-2 to 1e-1; 0.05 moves a point at the image corner by 5 % of its radius (20 px)
+    distortion: float = _spec(0.05, lo=-0.5, hi=0.5,
+                              doc="radial lens distortion k1 as calibrated (normalised image coordinates); "
+                                  "the brain undistorts with it")
     dropout_rate: float = _spec(0.01, lo=0.0, hi=1.0, doc="probability a camera misses the ball in a frame")
     outlier_rate: float = _spec(0.01, lo=0.0, hi=1.0,
                                 doc="probability a camera reports a false blob (uniform in the image) instead")
@@ -251,6 +255,106 @@ class PerceptionConfig:
                              doc="filter: consecutive gated points that start a new track (a new ball)")
 
 
+#: the error sources of the realistic world (docs/realism.md), each with its own switch in `realism.sources`
+REALISM_SOURCES = (
+    "ball", "table", "racket",                                    # per trial: physics off the brain's model
+    "camera_pose", "intrinsics", "distortion",                    # per installation: calibration errors
+    "timing", "sync", "misses", "false_blob", "blur",             # the cameras' timing and detection faults
+    "joint_friction", "inertia", "racket_inertia",                # per installation: the arm off its model
+    "encoders", "delay", "torque_constant",                       # sensing and actuation
+)
+PROFILES = ("ideal", "realistic")
+
+# Joint resolution of the WAM's encoders: 4096 counts per motor revolution through the cable transmissions
+# (Barrett WAM manual: 42, 28.25, 28.25, 18, 9.7, 9.7, 14.93), 2 pi / (4096 ratio) [rad].
+_WAM_ENCODER_RESOLUTION = tuple(2.0 * math.pi / (4096 * ratio)
+                                for ratio in (42.0, 28.25, 28.25, 18.0, 9.7, 9.7, 14.93))
+
+
+@dataclass(frozen=True)
+class RealismConfig:
+    """How the world's truth differs from the robot's belief (docs/realism.md).
+
+    The other sections are the setup as the robot knows it: its ball, table and racket model, its camera
+    calibration, its arm model. The `ideal` world is exactly that. The `realistic` world draws its truth around
+    it from the ranges below, the physics per trial (from the trial seed) and the calibration and the arm per
+    installation (from `installation`), each source in `sources` on its own random stream, so that switching
+    one source off changes no other source's draws. A range [lo, hi] is drawn uniformly; an error e is drawn
+    uniformly in [-e, e] unless it says otherwise.
+    """
+
+    profile: str = _spec("realistic", choices=PROFILES,
+                         doc="ideal: the world is what the robot believes; realistic: the world draws its truth "
+                             "from the ranges below")
+    sources: tuple[str, ...] = _spec(REALISM_SOURCES,
+                                     doc="the error sources the realistic world applies (one switch each)")
+    installation: int = _spec(0, lo=0, doc="seed of the robot installation: calibration errors, lenses, the arm")
+    # ball, table, racket: per trial
+    drag_k: tuple[float, float] = _spec((0.12, 0.14), lo=0.0, hi=1.0, doc="ball: true drag k range [1/m]")
+    magnus: tuple[float, float] = _spec((0.004, 0.008), lo=0.0, hi=0.05, doc="ball: true Magnus C_M range")
+    ball_mass_error: float = _spec(5e-5, lo=0.0, hi=5e-4, doc="ball: true mass off by up to [kg] (ITTF)")
+    ball_radius_error: float = _spec(1e-4, lo=0.0, hi=1e-3, doc="ball: true radius off by up to [m] (ITTF)")
+    table_cor: tuple[float, float] = _spec((0.875, 0.913), lo=0.0, hi=1.0, lo_open=True, hi_open=True,
+                                           doc="table: true normal restitution range (ITTF: 30 cm drop to 23-25 cm)")
+    table_friction: tuple[float, float] = _spec((0.1, 0.3), lo=0.0, hi=2.0, doc="table: true friction range")
+    racket_cor: tuple[float, float] = _spec((0.74, 0.82), lo=0.0, hi=1.0, lo_open=True, hi_open=True,
+                                            doc="racket: true normal restitution range (rubber and blade vary)")
+    # cameras: per installation
+    camera_position_error: tuple[float, float] = _spec((0.001, 0.003), lo=0.0, hi=0.1,
+                                                       doc="camera_pose: true position off the calibration by "
+                                                           "this much, any direction [m]")
+    camera_rotation_error: tuple[float, float] = _spec((0.02, 0.1), lo=0.0, hi=5.0,
+                                                       doc="camera_pose: true orientation off by this angle, "
+                                                           "any axis [deg]")
+    focal_error: float = _spec(0.002, lo=0.0, hi=0.1, doc="intrinsics: true focal length off by up to (relative)")
+    principal_point_error: float = _spec(1.0, lo=0.0, hi=50.0,
+                                         doc="intrinsics: true principal point off by up to, per axis [px]")
+    distortion_error: float = _spec(0.1, lo=0.0, hi=1.0,
+                                    doc="distortion: true lens k1 off the calibrated perception.distortion by up "
+                                        "to (relative)")
+    timestamp_jitter: tuple[float, float] = _spec((1e-4, 5e-4), lo=0.0, hi=0.01,
+                                                  doc="timing: std of each frame's time stamp error, range [s]")
+    clock_offset: float = _spec(0.001, lo=0.0, hi=0.05,
+                                doc="timing: the cameras' clock (the brain's latency model) off by up to [s]")
+    sync_offset: tuple[float, float] = _spec((1e-4, 1e-3), lo=0.0, hi=0.05,
+                                             doc="sync: each camera exposes this much early or late, range [s]")
+    miss_rate: tuple[float, float] = _spec((0.01, 0.03), lo=0.0, hi=0.9,
+                                           doc="misses: frames a camera misses in bursts, range of the mean rate")
+    miss_burst: tuple[float, float] = _spec((2.0, 5.0), lo=1.0, hi=100.0,
+                                            doc="misses: mean burst length range [frames] (Gilbert-Elliott chain)")
+    false_blob_rate: float = _spec(0.3, lo=0.0, hi=1.0,
+                                   doc="false_blob: fraction of trials with a persistent false blob in one camera")
+    false_blob_win: float = _spec(0.5, lo=0.0, hi=1.0,
+                                  doc="false_blob: chance the detector picks the blob over a visible ball")
+    exposure: float = _spec(0.002, lo=0.0, hi=0.005,
+                            doc="blur: exposure time [s]; the blob centre moves along the streak by up to half "
+                                "its length")
+    # the arm: per installation
+    coulomb_proximal: tuple[float, float] = _spec((0.5, 2.0), lo=0.0, hi=20.0,
+                                                  doc="joint_friction: Coulomb friction range on J1-J4 [N m]")
+    coulomb_distal: tuple[float, float] = _spec((0.05, 0.3), lo=0.0, hi=5.0,
+                                                doc="joint_friction: Coulomb friction range on J5-J7 [N m]")
+    viscous_error: float = _spec(0.3, lo=0.0, hi=0.9,
+                                 doc="joint_friction: true viscous friction off the modelled one by up to (relative)")
+    inertial_error: tuple[float, float] = _spec((0.05, 0.1), lo=0.0, hi=0.5,
+                                                doc="inertia: each link's mass and inertia off by this much, "
+                                                    "either sign (relative)")
+    racket_mass_error: float = _spec(0.1, lo=0.0, hi=0.5, doc="racket_inertia: true mass off by up to (relative)")
+    racket_centre_error: float = _spec(0.005, lo=0.0, hi=0.05,
+                                       doc="racket_inertia: true centre of mass off by up to, per axis [m]")
+    encoder_resolution: tuple[float, ...] = _spec(_WAM_ENCODER_RESOLUTION, lo=0.0, lo_open=True, hi=0.1,
+                                                  doc="encoders: joint angle quantum per joint [rad]; the brain "
+                                                      "gets no velocity")
+    actuation_delay: int = _spec(1, lo=0, hi=10, doc="delay: control periods from command to torque")
+    torque_constant_error: float = _spec(0.05, lo=0.0, hi=0.5,
+                                         doc="torque_constant: each motor's torque off the command by up to "
+                                             "(relative)")
+
+    def applies(self, source: str) -> bool:
+        """Whether the world applies error source `source`."""
+        return self.profile == "realistic" and source in self.sources
+
+
 @dataclass(frozen=True)
 class Config:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -263,6 +367,7 @@ class Config:
     trial: TrialConfig = field(default_factory=TrialConfig)
     strategy: StrategyConfig = field(default_factory=StrategyConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    realism: RealismConfig = field(default_factory=RealismConfig)
 
     def replace(self, **sections: Any) -> Config:
         return dataclasses.replace(self, **sections)
@@ -363,6 +468,24 @@ def _check_cross_fields(cfg: Config) -> None:
     _check_launcher(cfg)
     _check_hanging(cfg)
     _check_arm(cfg)
+    _check_realism(cfg)
+
+
+def _check_realism(cfg: Config) -> None:
+    r = cfg.realism
+    for name in r.sources:
+        if name not in REALISM_SOURCES:
+            raise ConfigError(f"realism.sources: unknown error source '{name}' (known: {', '.join(REALISM_SOURCES)})")
+    if len(set(r.sources)) != len(r.sources):
+        raise ConfigError(f"realism.sources: a source is named twice in {list(r.sources)}")
+    for f in dataclasses.fields(r):
+        value = getattr(r, f.name)
+        if get_type_hints(RealismConfig)[f.name] == tuple[float, float] and value[0] > value[1]:
+            raise ConfigError(f"realism.{f.name}: the range {list(value)} runs backwards (lower bound first)")
+    n = len(arm_joints(cfg.robot.model))
+    if len(r.encoder_resolution) != n:
+        raise ConfigError(f"realism.encoder_resolution: one value per joint of the {cfg.robot.model} arm "
+                          f"({n}), got {len(r.encoder_resolution)}")
 
 
 def _check_scene_geometry(cfg: Config) -> None:

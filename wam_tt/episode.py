@@ -18,7 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from wam_tt import ballistics
+from wam_tt import ballistics, belief
 from wam_tt.config import Config, ConfigError, arm_joints
 from wam_tt.package_data import DATA_DIR, PACKAGE_DIR
 from wam_tt.strategy import demonstration
@@ -27,6 +27,7 @@ from wam_tt.strategy.hitting import speed_and_angle_error
 from wam_tt.strategy.strike_primitive import PrimitiveError, StrikePrimitive, load_primitive
 from wam_tt.strategy.supervisor import SupervisorParams
 from wam_tt.world import scene as scene_mod
+from wam_tt.world import truth as world_truth
 from wam_tt.world.cameras import DelayLine, make_rig
 from wam_tt.world.judge import Judge, Verdict
 from wam_tt.world.launcher import (
@@ -161,6 +162,11 @@ def check_primitive(cfg: Config) -> None:
         raise ConfigError(str(exc)) from None
 
 
+def camera_rng(seed: int) -> np.random.Generator:
+    """The random stream of trial `seed`'s camera noise and faults."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xCA,)))
+
+
 def hanging_ball(cfg: Config, seed: int) -> tuple[np.ndarray, float]:
     """String anchor and length of trial `seed`: the ball spread uniformly over a disc across the table."""
     u = trial_rng(seed).random(2)
@@ -197,7 +203,8 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     wall0 = time.perf_counter()
     cfg = scenario_config(cfg, scenario)
     scene = scene_for(cfg)
-    world = World(cfg, scene)
+    trial_truth = world_truth.draw(cfg, seed)
+    world = World(cfg, scene, truth=trial_truth)
     demo = load_demonstration(cfg.strategy.demonstration, cfg.robot.model)
     if primitive is None and cfg.strategy.primitive:
         primitive = configured_primitive(cfg.strategy.primitive)
@@ -205,7 +212,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         # the brain's config only: the world (and its compiled scene, cached per config) stays the same
         cfg = primitive.apply(cfg)
     try:
-        brain = Brain(cfg, demo, task="hanging" if scenario == "hanging" else "rally",
+        brain = Brain(belief.of(cfg), demo, belief.task_of(cfg, scenario),
                       strike_weights=primitive.weights if primitive is not None else None)
     except PrimitiveError as exc:
         raise ConfigError(f"strike primitive: {exc}") from None
@@ -214,7 +221,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     ball = initial_ball(cfg, scenario, seed, ball_states)
     world.reset(ball, brain.rest)
     judge = Judge(scene)
-    rig = make_rig(cfg, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xCA,))))
+    rig = make_rig(cfg, camera_rng(seed), trial_truth.cameras)
     occluders = Occluders(world.model, world.data, scene.ball_body)
     frames_in_flight = DelayLine()
 
@@ -284,7 +291,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         sim_s=t if outcome_override else world.time, wall_s=time.perf_counter() - wall0,
         extra={**metrics.summary(brain, verdict),
                # None where no ball comes in (the hanging ball)
-               "long_ball": is_long_ball(cfg, ball) if scenario != "hanging" else None,
+               "long_ball": is_long_ball(trial_truth.world_config(cfg), ball) if scenario != "hanging" else None,
                # why no robot could play this ball (moving away, from behind), or None
                "unplayable": unplayable(ball, cfg) if scenario != "hanging" else None})
     episode = None

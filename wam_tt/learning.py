@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from wam_tt import belief
 from wam_tt import config as config_mod
 from wam_tt import episode, evaluation
 from wam_tt.config import Config, ConfigError
@@ -178,7 +179,7 @@ def make_learn_spec(scenario: str, seed: int, config_file: Path | list[Path] | N
 def imitated_primitive(cfg: Config) -> StrikePrimitive:
     """The strike primitive imitated from the demonstration, with the config's meta-parameters."""
     demo = episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model)
-    weights = Brain(cfg, demo).supervisor.primitive.weights.reshape(episode.strike_shape(cfg))
+    weights = Brain(belief.of(cfg), demo).supervisor.primitive.weights.reshape(episode.strike_shape(cfg))
     return StrikePrimitive(weights, strike_time=cfg.strategy.strike_time, target=tuple(cfg.strategy.target))
 
 

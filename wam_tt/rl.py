@@ -28,10 +28,12 @@ from dm_control import composer, mjcf
 from dm_control.composer.observation import observable
 from dm_env import specs
 
+from wam_tt import belief
 from wam_tt.config import Config
-from wam_tt.episode import hanging_ball, initial_ball, scenario_config, scene_for
+from wam_tt.episode import camera_rng, hanging_ball, initial_ball, scenario_config, scene_for
 from wam_tt.perception import Tracker
 from wam_tt.world import scene as scene_mod
+from wam_tt.world import truth as world_truth
 from wam_tt.world.cameras import DelayLine, make_rig
 from wam_tt.world.judge import Judge, Verdict
 from wam_tt.world.occlusion import Occluders
@@ -156,14 +158,16 @@ class TableTennisTask(composer.Task):
         world = self._world
         if self.scenario == "hanging":
             scene_mod.place_string(world.model, *hanging_ball(self.cfg, seed))
+        # world side: the truth and the random streams of trial `seed`, as episode.run_trial draws them
+        truth = world_truth.draw(self.cfg, seed)
+        world.set_truth(truth)
         world.reset(initial_ball(self.cfg, self.scenario, seed, self._ball_states), self._rest)
-        # world side: the random streams of trial `seed`, as episode.run_trial draws them
-        self._rig = make_rig(self.cfg, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xCA,))))
+        self._rig = make_rig(self.cfg, camera_rng(seed), truth.cameras)
         self._in_flight = DelayLine()
         self._next_capture = 0.0
         self.judge = Judge(self.scene)
         # brain side: a fresh tracker that knows the ball only from delivered frames
-        self.tracker = Tracker(self.cfg)
+        self.tracker = Tracker(belief.of(self.cfg))
         self._step = 0
         self._done = self._sim_error = False
         self._observe()

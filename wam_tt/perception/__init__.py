@@ -16,7 +16,7 @@ from wam_tt.perception.triangulation import Point3, Triangulator
 
 if TYPE_CHECKING:
     from wam_tt.camera_model import Frame
-    from wam_tt.config import Config
+    from wam_tt.belief import Belief
 
 __all__ = ["BallFilter", "CrossingPrediction", "Point3", "Tracker", "Triangulator"]
 
@@ -24,7 +24,7 @@ __all__ = ["BallFilter", "CrossingPrediction", "Point3", "Tracker", "Triangulato
 class Tracker:
     """The brain's ball perception: frames in (as delivered), filtered ball state and plane predictions out."""
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Belief):
         p = cfg.perception
         self.cameras = cameras_from_config(p)
         self.triangulator = Triangulator(self.cameras, p.reprojection_threshold, p.pixel_noise)

@@ -2,7 +2,8 @@
 
 It composes perception (triangulation and the ball filter), the hitting planner, the supervisor with its hitting
 primitive, and inverse-dynamics control. This is the honesty boundary of docs/design.md: nothing here receives the
-simulator's ball state, only `Frame`s of pixel detections and the arm's own joint angles and velocities.
+simulator's ball state, only `Frame`s of pixel detections and the arm's own joint encoders; and it is built from
+the robot's `Belief` (wam_tt.belief) and its `Task`, never from the world's side of the configuration.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 
 from wam_tt import ballistics
 from wam_tt.camera_model import Frame
-from wam_tt.config import Config
+from wam_tt.belief import Belief, Task
 from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.ik import RacketIK
@@ -22,8 +23,6 @@ from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.demonstration import Demonstration
 from wam_tt.strategy.hitting import HittingParams, HittingPlan, HittingPlanner
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
-
-TASKS = ("rally", "hanging")
 
 # one Pinocchio model per arm and racket, per process (building and checking one costs ~20 ms): every trial of
 # a batch worker shares it. Its Data is scratch space that each query fills before it reads it, and the trials of a
@@ -55,24 +54,23 @@ class BrainLog:
 
 
 class Brain:
-    def __init__(self, cfg: Config, demo: Demonstration, task: str = "rally",
+    def __init__(self, belief: Belief, demo: Demonstration, task: Task = Task(),
                  strike_weights: np.ndarray | None = None):
-        if task not in TASKS:
-            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-        self.cfg, self.task = cfg, task
-        self.robot = robot_model(cfg.robot, cfg.racket)
-        self.rest = np.array(cfg.robot.rest_posture)
-        self.tracker = Tracker(cfg)
-        self.ball_model = ballistics.from_config(cfg)
-        s = cfg.strategy
+        self.belief, self.task = belief, task
+        self.robot = robot_model(belief.robot, belief.racket)
+        self.rest = np.array(belief.robot.rest_posture)
+        self.tracker = Tracker(belief)
+        self.ball_model = ballistics.from_config(belief)
+        s = belief.strategy
         self.hitting = HittingParams.from_config(s)
         ik = RacketIK(self.robot, preferred=demo.q[demo.hit_index], preferred_velocity=demo.qd[demo.hit_index])
-        self.planner = HittingPlanner(self.hitting, self.ball_model, ik, cfg.table.net_height,
-                                      racket_half_thickness=cfg.racket.thickness / 2)
-        dt = 1.0 / cfg.robot.control_rate
+        self.planner = HittingPlanner(self.hitting, self.ball_model, ik, belief.table.net_height,
+                                      racket_half_thickness=belief.racket.thickness / 2)
+        dt = 1.0 / belief.robot.control_rate
         self.supervisor = Supervisor(demo, self.planner, self.rest, dt, SupervisorParams.from_config(s),
                                      strike_weights=strike_weights)
-        self.controller = InverseDynamicsController(self.robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd))
+        self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
+                                                    np.array(belief.robot.kd))
         self.plan: HittingPlan | None = None
         self.log = BrainLog()
         self._static_points: list[np.ndarray] = []
@@ -95,12 +93,12 @@ class Brain:
         if stage in ("strike", "follow_through"):
             # the filter must know when the robot's own racket sends the ball back (from its kinematics)
             centre, rot, v_racket = self.robot.racket_pose_and_velocity(q, qd)
-            self.tracker.racket_contact(t, centre, rot[:, 2], v_racket, self.cfg.racket.radius)
+            self.tracker.racket_contact(t, centre, rot[:, 2], v_racket, self.belief.racket.radius)
         if stage in ("await", "swing_back", "strike"):
-            if self.task == "hanging":
+            if self.task.kind == "hanging":
                 new_plan = self._plan_static(t, q)
             else:
-                due = updated and t - self._last_plan_time >= self.cfg.strategy.replan_period - 1e-9
+                due = updated and t - self._last_plan_time >= self.belief.strategy.replan_period - 1e-9
                 new_plan = self._plan_rally(t, q) if due else None
             if new_plan is not None:
                 self.plan = new_plan
@@ -154,7 +152,7 @@ class Brain:
         if self._plane_y is not None:
             # one plane per ball: switching planes mid-swing would change the hitting time abruptly
             return self._plan_on(self._plane_y, t, q)[0]
-        offset = self.cfg.strategy.fallback_plane_offset
+        offset = self.belief.strategy.fallback_plane_offset
         y = self.hitting.plane_y
         planes = (y, y + offset, y - offset) if offset > 0 else (y,)
         for plane_y in planes:
@@ -180,7 +178,7 @@ class Brain:
         # prediction is trustworthy again (or at least as sure as the one the plan came from), rather than
         # swinging the arm after every noisy estimate
         spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
-        if self.plan is not None and spread > max(self.cfg.strategy.max_prediction_std, self._plan_spread):
+        if self.plan is not None and spread > max(self.belief.strategy.max_prediction_std, self._plan_spread):
             return None, False
         plan = self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
         if plan is not None and not self.supervisor.can_strike(plan):
@@ -196,8 +194,9 @@ class Brain:
         point = self.tracker.last_point
         if point is not None:
             self._static_points.append(point.position)
-        if len(self._static_points) < self.cfg.strategy.static_points:
+        if len(self._static_points) < self.belief.strategy.static_points:
             return None
         ball = np.median(np.array(self._static_points), axis=0)
-        hit_time = t + self.cfg.strategy.swing_back_time + self.cfg.strategy.strike_time
-        return self.planner.plan_static(hit_time, ball, np.array(self.cfg.hanging.racket_velocity), q)
+        s = self.belief.strategy
+        hit_time = t + s.swing_back_time + s.strike_time
+        return self.planner.plan_static(hit_time, ball, np.array(self.task.racket_velocity), q)

@@ -18,6 +18,7 @@ from wam_tt.camera_model import Frame, Measurement, cameras_from_config
 
 if TYPE_CHECKING:
     from wam_tt.config import Config, PerceptionConfig
+    from wam_tt.world.camera_truth import RigTruth
 
 
 class LineOfSight(Protocol):
@@ -95,8 +96,9 @@ class DelayLine:
         return len(self._heap)
 
 
-def make_rig(cfg: Config, rng: np.random.Generator):
-    """The rig the configuration asks for: projected (fast) or rendered (`perception.rendered`)."""
+def make_rig(cfg: Config, rng: np.random.Generator, truth: RigTruth | None = None):
+    """The rig the configuration asks for: projected (fast) or rendered (`perception.rendered`); with `truth`
+    (world.camera_truth) the cameras are the true ones, with their timing and detection faults."""
     if cfg.perception.rendered:
         from wam_tt.world.rendered_cameras import RenderedRig  # lazily: it needs an OpenGL context
 

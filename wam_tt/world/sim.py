@@ -14,6 +14,7 @@ import numpy as np
 from wam_tt.config import Config
 from wam_tt.world import scene as scene_mod
 from wam_tt.world.launcher import BallState
+from wam_tt.world.truth import Truth
 
 
 class SimulationError(RuntimeError):
@@ -34,11 +35,11 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
 
 class World:
     def __init__(self, cfg: Config, scene: scene_mod.Scene | None = None, model: mujoco.MjModel | None = None,
-                 data: mujoco.MjData | None = None):
+                 data: mujoco.MjData | None = None, truth: Truth | None = None):
         """The running world. By default on its own copy of the scene's compiled model (0.6 ms): a scene is shared
         by every trial of a configuration (episode.scene_for caches it), and a trial changes its model (the
-        hanging ball's string, place_string). A caller that owns a model and data of the same structure (the
-        dm-control composer's) passes both, and the world acts on them."""
+        hanging ball's string, place_string; the trial's truth, set_truth). A caller that owns a model and data of
+        the same structure (the dm-control composer's) passes both, and the world acts on them."""
         self.cfg = cfg
         self.scene = scene or scene_mod.build(cfg)
         if (model is None) != (data is None):
@@ -58,6 +59,13 @@ class World:
         # live views of MuJoCo's warning counters and accelerations, read after every control period
         self._warning_counts = self.data.warning.number
         self._qacc = self.data.qacc
+        self.truth = Truth()
+        if truth is not None:
+            self.set_truth(truth)
+
+    def set_truth(self, truth: Truth) -> None:
+        """Make the world the one of `truth` (before `reset`): its physics and its arm."""
+        self.truth = truth
 
     @property
     def time(self) -> float:
