@@ -64,8 +64,14 @@ class World:
             self.set_truth(truth)
 
     def set_truth(self, truth: Truth) -> None:
-        """Make the world the one of `truth` (before `reset`): its physics and its arm."""
+        """Make the world the one of `truth` (before `reset`): its physics and its arm.
+
+        Each part writes its values into this world's model from the scene's nominal model, so a world reused
+        for trial after trial (the dm-control composer's) carries nothing of one trial's truth into the next."""
         self.truth = truth
+        for part in (truth.physics, truth.arm):
+            if part is not None:
+                part.apply(self.model, self.scene)
 
     @property
     def time(self) -> float:
