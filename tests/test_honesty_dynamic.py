@@ -35,6 +35,20 @@ WORLD_ONLY = {
     "hanging.string_length": 0.8,
     "hanging.disc_radius": 0.1,
     "trial.duration": 1.7,
+    # the world's truth: how it departs from the belief, and every range it draws from
+    "realism.profile": "ideal",
+    "realism.sources": ["ball", "misses"],
+    "realism.installation": 7,
+    "realism.drag_k": [0.1, 0.11],
+    "realism.table_cor": [0.8, 0.85],
+    "realism.racket_cor": [0.7, 0.72],
+    "realism.camera_position_error": [0.01, 0.02],
+    "realism.distortion_error": 0.5,
+    "realism.miss_rate": [0.2, 0.3],
+    "realism.coulomb_proximal": [3.0, 4.0],
+    "realism.inertial_error": [0.2, 0.3],
+    "realism.actuation_delay": 3,
+    "realism.torque_constant_error": 0.2,
 }
 
 
@@ -109,3 +123,11 @@ def test_the_scrambled_keys_are_all_real_keys():
         section, name = key.split(".")
         got = getattr(getattr(cfg, section), name)
         assert (list(got) if isinstance(got, tuple) else got) == value, key
+
+
+def test_the_belief_holds_nothing_of_the_world_side():
+    """What the Brain is built from is the same however the world's side is set."""
+    scrambled = config_mod.load(overrides=_overrides(WORLD_ONLY))
+    assert belief.of(scrambled) == belief.of(config_mod.load())
+    # ... and it does change with a key the robot believes
+    assert belief.of(config_mod.load(overrides=["ball.drag_k=0.12"])) != belief.of(config_mod.load())

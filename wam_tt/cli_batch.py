@@ -100,6 +100,7 @@ def eval_command(
     rate = evaluation.format_rate
     typer.echo(f"{s['trials']} trials ({result.ran} run now, {result.resumed_from} resumed) in "
                f"{result.elapsed_s:.1f} s on {engine.name} x{engine.workers}")
+    typer.echo(f"  world       {world_text(spec.cfg)}")
     typer.echo(f"  hit rate    {rate(s['hit_rate'])}")
     typer.echo(f"  return rate {rate(s['return_rate']) if returns_apply else f'- (n/a: the {scenario} ball is not returned)'}")
     typer.echo("  outcomes    " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v))
@@ -125,6 +126,18 @@ def eval_command(
         typer.echo(f"  landing error median {lnd['error_median_m']:.3f} m, p95 {lnd['error_p95_m']:.3f} m "
                    f"({lnd['count']} landings)")
     typer.echo(f"wrote {out}")
+
+
+def world_text(cfg: Any) -> str:
+    """Which world a run played in: ideal, or realistic with which error sources (docs/realism.md)."""
+    from wam_tt.config import REALISM_SOURCES
+
+    r = cfg.realism
+    if r.profile == "ideal" or not r.sources:
+        return "ideal (the world is what the robot believes)"
+    sources = ("all error sources" if set(r.sources) == set(REALISM_SOURCES)
+               else "only " + ", ".join(r.sources))
+    return f"realistic ({sources}; installation {r.installation})"
 
 
 def learn_command(
