@@ -53,6 +53,19 @@ def ball_fluid_coefs(cfg: Config) -> list[float]:
     return [ball.mass * ball.drag_k / (rho * area), 0.0, 0.0, 0.0, 0.5 + ball.mass * ball.magnus / (rho * volume)]
 
 
+def ball_inertia(mass: float, radius: float) -> float:
+    """Moment of inertia of the ball about any axis through its centre: a thin shell, I = 2/3 m r^2 (a solid
+    sphere would spin up too little on a bounce)."""
+    return 2.0 / 3.0 * mass * radius**2
+
+
+def ball_gravcomp(cfg: Config) -> float:
+    """The share of the ball's weight that air buoyancy carries (1.5 %): MuJoCo's ellipsoid fluid model leaves
+    buoyancy out, the body's gravcomp adds it."""
+    b = cfg.ball
+    return cfg.physics.air_density * (4.0 / 3.0 * math.pi * b.radius**3) / b.mass if b.buoyancy else 0.0
+
+
 def _set_options(spec: mujoco.MjSpec, cfg: Config) -> None:
     opt, phys = spec.option, cfg.physics
     opt.timestep = phys.timestep
@@ -115,13 +128,11 @@ def _add_ball(world: mujoco.MjsBody, cfg: Config) -> mujoco.MjsBody:
     b = cfg.ball
     body = world.add_body(name=BALL, pos=[0, 0, cfg.table.height + 0.3])
     body.add_freejoint(name=BALL_JOINT)
-    # thin shell: I = 2/3 m r^2 (a solid sphere would spin up too little on a bounce)
     body.mass = b.mass
     body.ipos = [0, 0, 0]
-    body.inertia = [2.0 / 3.0 * b.mass * b.radius**2] * 3
+    body.inertia = [ball_inertia(b.mass, b.radius)] * 3
     body.explicitinertial = True
-    # air buoyancy (1.5 % of the ball's weight): MuJoCo's ellipsoid fluid model leaves it out, gravcomp adds it
-    body.gravcomp = cfg.physics.air_density * (4.0 / 3.0 * math.pi * b.radius**3) / b.mass if b.buoyancy else 0.0
+    body.gravcomp = ball_gravcomp(cfg)
     geom = body.add_geom(name=BALL, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[b.radius, 0, 0],
                          rgba=[1.0, 0.55, 0.0, 1], contype=0, conaffinity=0, mass=b.mass)
     geom.fluid_ellipsoid = 1
@@ -148,13 +159,26 @@ def place_string(model: mujoco.MjModel, anchor: np.ndarray, length: float) -> No
     model.tendon_range[model.tendon(STRING).id] = (0.0, length)
 
 
+@dataclass(frozen=True)
+class BallContact:
+    """The parameters of a ball contact pair by the one-step restitution recipe (condim 1 when frictionless)."""
+
+    condim: int
+    friction: tuple[float, float, float, float, float]
+    solref: tuple[float, float]
+
+    @classmethod
+    def of(cls, cor: float, friction: float, cfg: Config) -> BallContact:
+        return cls(condim=3 if friction > 0 else 1, friction=(friction, friction, 0.0, 0.0, 0.0),
+                   solref=one_step_solref(cor, cfg.physics.timestep, cfg.physics.contact_stiffness))
+
+
 def _add_ball_pair(spec: mujoco.MjSpec, other: str, cor: float, friction: float, cfg: Config) -> None:
-    """A contact of the ball with `other` by the one-step restitution recipe (condim 1 when frictionless)."""
-    h = cfg.physics.timestep
-    spec.add_pair(geomname1=BALL, geomname2=other, condim=3 if friction > 0 else 1,
-                  friction=[friction, friction, 0.0, 0.0, 0.0],
-                  solref=list(one_step_solref(cor, h, cfg.physics.contact_stiffness)),
-                  solimp=list(FLAT_SOLIMP), solreffriction=[0.0, -1.0 / h])
+    """A contact of the ball with `other` by the one-step restitution recipe."""
+    contact = BallContact.of(cor, friction, cfg)
+    spec.add_pair(geomname1=BALL, geomname2=other, condim=contact.condim, friction=list(contact.friction),
+                  solref=list(contact.solref), solimp=list(FLAT_SOLIMP),
+                  solreffriction=[0.0, -1.0 / cfg.physics.timestep])
 
 
 def _add_contacts(spec: mujoco.MjSpec, cfg: Config, arm_collision_geoms: list[str]) -> None:
@@ -250,3 +274,71 @@ def build(cfg: Config) -> Scene:
                  arm_actuators=np.array(actuators),
                  ball_qpos=int(ball_joint.qposadr[0]), ball_dof=int(ball_joint.dofadr[0]),
                  ball_body=model.body(BALL).id, geom_ids=geoms)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Another ball, table and racket in a compiled scene (the realistic world's truth of a trial, world.physics_truth)
+
+def ball_pair(model: mujoco.MjModel, scene: Scene, other: str) -> int:
+    """Index of the contact pair of the ball with geom `other`."""
+    ball, geom = scene.geom_ids[BALL], model.geom(other).id
+    for i in range(model.npair):
+        if {int(model.pair_geom1[i]), int(model.pair_geom2[i])} == {ball, geom}:
+            return i
+    raise KeyError(f"no contact pair of the ball with '{other}'")
+
+
+def apply_ball_table_racket(model: mujoco.MjModel, scene: Scene, cfg: Config) -> None:
+    """Make `model` (a copy of `scene.model`) the scene of `cfg`'s ball, table and racket, without recompiling.
+
+    Every value comes from `cfg` and from the nominal `scene.model`, never from `model`'s current one, so a model
+    reused trial after trial carries nothing of the last trial, and `cfg` equal to `scene.config` gives back the
+    nominal model bit for bit. What the compiler derives from the ball's mass, inertia and size is derived here
+    the way it does for a free body: its constants at qpos0 (invweight0, M0) scale with 1/m, 1/I and m, I; its
+    subtree masses and the model's mean inertia (the solver's scale) shift with it; its bounding sphere and box,
+    its rotational dofs' length and its fluid added mass (V for a sphere, r^5 for the added inertia) follow the
+    radius. Left nominal: the camera and light offsets from the centre of mass at qpos0 (only com-tracking
+    cameras read them; the scene has none) and the visualisation statistics (mean size, extent).
+    """
+    nominal, ball = scene.model, cfg.ball
+    m0, r0 = float(nominal.body_mass[scene.ball_body]), float(nominal.geom_size[scene.geom_ids[BALL], 0])
+    i0 = ball_inertia(m0, r0)
+    mass_ratio, inertia_ratio, size_ratio = ball.mass / m0, ball_inertia(ball.mass, ball.radius) / i0, ball.radius / r0
+
+    b, g = scene.ball_body, scene.geom_ids[BALL]
+    model.body_mass[b] = ball.mass
+    model.body_inertia[b] = ball_inertia(ball.mass, ball.radius)
+    model.body_gravcomp[b] = ball_gravcomp(cfg)
+    model.body_invweight0[b] = nominal.body_invweight0[b] / (mass_ratio, inertia_ratio)
+    body = b
+    while True:   # the subtree masses of the ball's body and of every body above it, the world's last
+        model.body_subtreemass[body] = nominal.body_subtreemass[body] + (ball.mass - m0)
+        if body == 0:
+            break
+        body = int(nominal.body_parentid[body])
+
+    trans, rot = slice(scene.ball_dof, scene.ball_dof + 3), slice(scene.ball_dof + 3, scene.ball_dof + 6)
+    model.dof_M0[trans], model.dof_M0[rot] = nominal.dof_M0[trans] * mass_ratio, nominal.dof_M0[rot] * inertia_ratio
+    model.dof_invweight0[trans] = nominal.dof_invweight0[trans] / mass_ratio
+    model.dof_invweight0[rot] = nominal.dof_invweight0[rot] / inertia_ratio
+    model.dof_length[rot] = nominal.dof_length[rot] * size_ratio
+    ball_dofs = slice(scene.ball_dof, scene.ball_dof + 6)
+    model.stat.meaninertia = (nominal.stat.meaninertia
+                              + float(np.sum(model.dof_M0[ball_dofs] - nominal.dof_M0[ball_dofs])) / model.nv)
+
+    model.geom_size[g, 0] = ball.radius
+    model.geom_rbound[g] = nominal.geom_rbound[g] * size_ratio
+    model.geom_aabb[g, 3:] = nominal.geom_aabb[g, 3:] * size_ratio
+    # geom_fluid: interaction flag, the five coefficients, added mass (3), added inertia (3)
+    model.geom_fluid[g, 1:6] = ball_fluid_coefs(cfg)
+    model.geom_fluid[g, 6:9] = nominal.geom_fluid[g, 6:9] * size_ratio**3
+    model.geom_fluid[g, 9:12] = nominal.geom_fluid[g, 9:12] * size_ratio**5
+
+    for other, cor, friction in ((TABLE, cfg.table.cor, cfg.table.friction),
+                                 (RACKET, cfg.racket.cor, cfg.racket.friction)):
+        i, contact = ball_pair(model, scene, other), BallContact.of(cor, friction, cfg)
+        # condim is read when the contacts are made, every step: a frictionless belief (condim 1) whose truth
+        # has friction gets the friction rows
+        model.pair_dim[i] = contact.condim
+        model.pair_friction[i] = contact.friction
+        model.pair_solref[i] = contact.solref
