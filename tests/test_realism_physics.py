@@ -240,6 +240,20 @@ def test_a_truth_applied_over_another_leaves_nothing_of_it(scene):
     assert_models_equal(reused, scene.model)
 
 
+def test_a_truth_applied_onto_the_scenes_own_model_leaves_nothing_of_the_last(scene):
+    # the dm-control environment's World has a scene whose model is the one it reuses for every trial
+    cfg = scene.config
+    own = copy.copy(scene.model)
+    shared = dataclasses.replace(scene, model=own)
+    expected = copy.copy(scene.model)
+    physics_truth.draw(cfg, 2).apply(expected, scene)
+    for seed in (1, 2, 2, 1, 2):
+        physics_truth.draw(cfg, seed).apply(own, shared)
+    assert_models_equal(own, expected)
+    nominal_truth(cfg).apply(own, shared)
+    assert_models_equal(own, scene.model)
+
+
 def test_a_world_reused_for_another_truth_bounces_with_the_new_one():
     cfg = only(validation.contact_only(Config()), "table")
     world = World(cfg, truth=world_truth.draw(cfg, 0))

@@ -228,6 +228,39 @@ def build_spec(cfg: Config) -> mujoco.MjSpec:
     return spec
 
 
+@dataclass(frozen=True)
+class CompiledBall:
+    """What the compiler made of the configured ball, kept apart from the model: a trial's true ball is applied
+    from it (apply_ball_table_racket), also onto the scene's own model, which the dm-control environment reuses
+    for every trial."""
+
+    mass: float
+    radius: float
+    body_invweight0: np.ndarray    # (2,) translation, rotation
+    subtree: tuple[int, ...]       # the ball's body and every body above it, the world last
+    body_subtreemass: np.ndarray   # theirs
+    dof_M0: np.ndarray             # (6,) of the free joint
+    dof_invweight0: np.ndarray     # (6,)
+    dof_length: np.ndarray         # (6,)
+    meaninertia: float
+    geom_rbound: float
+    geom_aabb: np.ndarray          # (6,) centre, half sizes
+    geom_fluid: np.ndarray         # (12,)
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, body: int, geom: int, dof: int) -> CompiledBall:
+        subtree = [body]
+        while subtree[-1] != 0:
+            subtree.append(int(model.body_parentid[subtree[-1]]))
+        dofs = slice(dof, dof + 6)
+        return cls(mass=float(model.body_mass[body]), radius=float(model.geom_size[geom, 0]),
+                   body_invweight0=model.body_invweight0[body].copy(), subtree=tuple(subtree),
+                   body_subtreemass=model.body_subtreemass[subtree].copy(), dof_M0=model.dof_M0[dofs].copy(),
+                   dof_invweight0=model.dof_invweight0[dofs].copy(), dof_length=model.dof_length[dofs].copy(),
+                   meaninertia=float(model.stat.meaninertia), geom_rbound=float(model.geom_rbound[geom]),
+                   geom_aabb=model.geom_aabb[geom].copy(), geom_fluid=model.geom_fluid[geom].copy())
+
+
 @dataclass
 class Scene:
     """The compiled scene with the indices the world needs, so nobody looks names up on the hot path."""
@@ -242,6 +275,7 @@ class Scene:
     ball_dof: int             # first of the ball's 6 dofs (lin vel world, ang vel local)
     ball_body: int
     geom_ids: dict[str, int]
+    compiled_ball: CompiledBall   # the nominal ball as compiled, for applying another (world.physics_truth)
 
     @property
     def joint_names(self) -> list[str]:
@@ -268,12 +302,14 @@ def build(cfg: Config) -> Scene:
         actuators.append(ids[0])
     ball_joint = model.joint(BALL_JOINT)
     geoms = {name: model.geom(name).id for name in (BALL, TABLE, NET, FLOOR, RACKET)}
+    ball_body = model.body(BALL).id
     return Scene(config=cfg, spec=spec, model=model,
                  arm_qpos=np.array([j.qposadr[0] for j in joints]),
                  arm_dof=np.array([j.dofadr[0] for j in joints]),
                  arm_actuators=np.array(actuators),
                  ball_qpos=int(ball_joint.qposadr[0]), ball_dof=int(ball_joint.dofadr[0]),
-                 ball_body=model.body(BALL).id, geom_ids=geoms)
+                 ball_body=ball_body, geom_ids=geoms,
+                 compiled_ball=CompiledBall.of(model, ball_body, geoms[BALL], int(ball_joint.dofadr[0])))
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -289,50 +325,46 @@ def ball_pair(model: mujoco.MjModel, scene: Scene, other: str) -> int:
 
 
 def apply_ball_table_racket(model: mujoco.MjModel, scene: Scene, cfg: Config) -> None:
-    """Make `model` (a copy of `scene.model`) the scene of `cfg`'s ball, table and racket, without recompiling.
+    """Make `model` (a copy of `scene.model`, or that model itself) the scene of `cfg`'s ball, table and racket,
+    without recompiling.
 
-    Every value comes from `cfg` and from the nominal `scene.model`, never from `model`'s current one, so a model
-    reused trial after trial carries nothing of the last trial, and `cfg` equal to `scene.config` gives back the
-    nominal model bit for bit. What the compiler derives from the ball's mass, inertia and size is derived here
-    the way it does for a free body: its constants at qpos0 (invweight0, M0) scale with 1/m, 1/I and m, I; its
-    subtree masses and the model's mean inertia (the solver's scale) shift with it; its bounding sphere and box,
-    its rotational dofs' length and its fluid added mass (V for a sphere, r^5 for the added inertia) follow the
-    radius. Left nominal: the camera and light offsets from the centre of mass at qpos0 (only com-tracking
-    cameras read them; the scene has none) and the visualisation statistics (mean size, extent).
+    Every value comes from `cfg` and from what the compiler made of the configured ball (`scene.compiled_ball`),
+    never from a model's current values, so a model reused trial after trial carries nothing of the last trial,
+    and `cfg` equal to `scene.config` gives back the nominal model bit for bit. What the compiler derives from
+    the ball's mass, inertia and size follows them the way it does for a free body: its constants at qpos0
+    (invweight0, M0) scale with 1/m, 1/I and m, I; its subtree masses and the model's mean inertia (the
+    solver's scale) shift with it; its bounding sphere and box, its rotational dofs' length and its fluid added
+    mass (V for a sphere, r^5 for the added inertia) follow the radius. Left nominal: the camera and light offsets
+    from the centre of mass at qpos0 (only com-tracking cameras read them; the scene has none) and the
+    visualisation statistics (mean size, extent).
     """
-    nominal, ball = scene.model, cfg.ball
-    m0, r0 = float(nominal.body_mass[scene.ball_body]), float(nominal.geom_size[scene.geom_ids[BALL], 0])
-    i0 = ball_inertia(m0, r0)
-    mass_ratio, inertia_ratio, size_ratio = ball.mass / m0, ball_inertia(ball.mass, ball.radius) / i0, ball.radius / r0
+    nominal, ball = scene.compiled_ball, cfg.ball
+    inertia = ball_inertia(ball.mass, ball.radius)
+    mass_ratio = ball.mass / nominal.mass
+    inertia_ratio = inertia / ball_inertia(nominal.mass, nominal.radius)
+    size_ratio = ball.radius / nominal.radius
 
     b, g = scene.ball_body, scene.geom_ids[BALL]
     model.body_mass[b] = ball.mass
-    model.body_inertia[b] = ball_inertia(ball.mass, ball.radius)
+    model.body_inertia[b] = inertia
     model.body_gravcomp[b] = ball_gravcomp(cfg)
-    model.body_invweight0[b] = nominal.body_invweight0[b] / (mass_ratio, inertia_ratio)
-    body = b
-    while True:   # the subtree masses of the ball's body and of every body above it, the world's last
-        model.body_subtreemass[body] = nominal.body_subtreemass[body] + (ball.mass - m0)
-        if body == 0:
-            break
-        body = int(nominal.body_parentid[body])
+    model.body_invweight0[b] = nominal.body_invweight0 / (mass_ratio, inertia_ratio)
+    model.body_subtreemass[list(nominal.subtree)] = nominal.body_subtreemass + (ball.mass - nominal.mass)
 
-    trans, rot = slice(scene.ball_dof, scene.ball_dof + 3), slice(scene.ball_dof + 3, scene.ball_dof + 6)
-    model.dof_M0[trans], model.dof_M0[rot] = nominal.dof_M0[trans] * mass_ratio, nominal.dof_M0[rot] * inertia_ratio
-    model.dof_invweight0[trans] = nominal.dof_invweight0[trans] / mass_ratio
-    model.dof_invweight0[rot] = nominal.dof_invweight0[rot] / inertia_ratio
-    model.dof_length[rot] = nominal.dof_length[rot] * size_ratio
-    ball_dofs = slice(scene.ball_dof, scene.ball_dof + 6)
-    model.stat.meaninertia = (nominal.stat.meaninertia
-                              + float(np.sum(model.dof_M0[ball_dofs] - nominal.dof_M0[ball_dofs])) / model.nv)
+    dofs = slice(scene.ball_dof, scene.ball_dof + 6)
+    per_dof = np.array([mass_ratio] * 3 + [inertia_ratio] * 3)
+    model.dof_M0[dofs] = nominal.dof_M0 * per_dof
+    model.dof_invweight0[dofs] = nominal.dof_invweight0 / per_dof
+    model.dof_length[dofs] = nominal.dof_length * (1.0, 1.0, 1.0, size_ratio, size_ratio, size_ratio)
+    model.stat.meaninertia = nominal.meaninertia + float(np.sum(model.dof_M0[dofs] - nominal.dof_M0)) / model.nv
 
     model.geom_size[g, 0] = ball.radius
-    model.geom_rbound[g] = nominal.geom_rbound[g] * size_ratio
-    model.geom_aabb[g, 3:] = nominal.geom_aabb[g, 3:] * size_ratio
+    model.geom_rbound[g] = nominal.geom_rbound * size_ratio
+    model.geom_aabb[g] = nominal.geom_aabb * (1.0, 1.0, 1.0, size_ratio, size_ratio, size_ratio)
     # geom_fluid: interaction flag, the five coefficients, added mass (3), added inertia (3)
-    model.geom_fluid[g, 1:6] = ball_fluid_coefs(cfg)
-    model.geom_fluid[g, 6:9] = nominal.geom_fluid[g, 6:9] * size_ratio**3
-    model.geom_fluid[g, 9:12] = nominal.geom_fluid[g, 9:12] * size_ratio**5
+    model.geom_fluid[g] = np.concatenate([nominal.geom_fluid[:1], ball_fluid_coefs(cfg),
+                                          nominal.geom_fluid[6:9] * size_ratio**3,
+                                          nominal.geom_fluid[9:12] * size_ratio**5])
 
     for other, cor, friction in ((TABLE, cfg.table.cor, cfg.table.friction),
                                  (RACKET, cfg.racket.cor, cfg.racket.friction)):
