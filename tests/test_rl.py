@@ -11,6 +11,7 @@ import pytest
 from wam_tt import rl
 from wam_tt.config import Config
 from wam_tt.episode import initial_ball, scene_for
+from wam_tt.world import truth as world_truth
 from wam_tt.world.sim import World
 
 # 0.6 s: the launched ball is still in the air on its way to the robot, so only the duration can end it
@@ -108,13 +109,14 @@ def test_scene_and_physics_identical_to_the_world():
     env.task.use_seed(3)
     env.reset()
     scene = scene_for(cfg)
+    # the world of trial 3, its drawn truth included, as episode.run_trial builds it
+    world = World(cfg, scene, truth=world_truth.draw(cfg, 3))
     mine = env.physics.model.ptr
-    for name in dir(scene.model):
-        value = getattr(scene.model, name)
+    for name in dir(world.model):
+        value = getattr(world.model, name)
         if isinstance(value, np.ndarray) and not name.startswith(("_", "name")) and name not in ("paths",):
             np.testing.assert_array_equal(getattr(mine, name), value, err_msg=name)
 
-    world = World(cfg, scene)
     world.reset(initial_ball(cfg, "launcher", 3, None), np.array(cfg.robot.rest_posture))
     rng = np.random.default_rng(9)
     spec = env.action_spec()

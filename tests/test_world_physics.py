@@ -175,7 +175,7 @@ IDENTIFIED_COR = 0.97
 
 def test_real_table_is_a_world_only_configuration():
     default = Config()
-    assert REAL_TABLE.replace(table=default.table, ball=default.ball) == default
+    assert REAL_TABLE.replace(table=default.table, ball=default.ball, realism=default.realism) == default
     assert REAL_TABLE.racket == default.racket and REAL_TABLE.physics == default.physics
 
 
