@@ -17,7 +17,6 @@ unstable). See docs/rl.md.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from collections import OrderedDict
 from typing import TYPE_CHECKING, Any
@@ -32,6 +31,7 @@ from wam_tt import belief
 from wam_tt.config import Config
 from wam_tt.episode import camera_rng, hanging_ball, initial_ball, scenario_config, scene_for
 from wam_tt.perception import Tracker
+from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.world import scene as scene_mod
 from wam_tt.world import truth as world_truth
 from wam_tt.world.cameras import DelayLine, make_rig
@@ -139,8 +139,9 @@ class TableTennisTask(composer.Task):
         model, data = physics.model.ptr, physics.data.ptr
         _copy_model_parameters(self.scene.model, model)
         # World, Judge and Occluders act on the composer's own model and data: the scene's indices hold for it
-        # (same structure), and World keeps the one place where a ball state is put into MuJoCo (set_ball)
-        world = World(self.cfg, dataclasses.replace(self.scene, model=model), model=model, data=data)
+        # (same structure), and World keeps the one place where a ball state is put into MuJoCo (set_ball). The
+        # World keeps the scene's own model as the nominal one each trial's truth is written from (set_truth)
+        world = World(self.cfg, self.scene, model=model, data=data)
         self._world = world
         self._occluders = Occluders(model, data, self.scene.ball_body)
 
@@ -156,11 +157,12 @@ class TableTennisTask(composer.Task):
             seed = int(random_state.randint(_SEED_RANGE))
         self.episode_seed = seed
         world = self._world
-        if self.scenario == "hanging":
-            scene_mod.place_string(world.model, *hanging_ball(self.cfg, seed))
-        # world side: the truth and the random streams of trial `seed`, as episode.run_trial draws them
+        # world side: the truth and the random streams of trial `seed`, as episode.run_trial draws them (and in
+        # its order: the truth, then the string)
         truth = world_truth.draw(self.cfg, seed)
         world.set_truth(truth)
+        if self.scenario == "hanging":
+            scene_mod.place_string(world.model, *hanging_ball(self.cfg, seed))
         world.reset(initial_ball(self.cfg, self.scenario, seed, self._ball_states), self._rest)
         self._rig = make_rig(self.cfg, camera_rng(seed), truth.cameras)
         self._in_flight = DelayLine()
@@ -168,6 +170,8 @@ class TableTennisTask(composer.Task):
         self.judge = Judge(self.scene)
         # brain side: a fresh tracker that knows the ball only from delivered frames
         self.tracker = Tracker(belief.of(self.cfg))
+        # and its own joint velocities where the encoders give angles only
+        self._joint_velocity = JointVelocityEstimator(len(self._rest), 1.0 / self.cfg.robot.control_rate)
         self._step = 0
         self._done = self._sim_error = False
         self._observe()
@@ -175,7 +179,8 @@ class TableTennisTask(composer.Task):
     def before_step(self, physics: Any, action: np.ndarray, random_state: np.random.RandomState) -> None:
         # the motors saturate at their limits; the command is held for the whole control period
         tau = np.clip(np.asarray(action, dtype=np.float64), self._ctrl_lo, self._ctrl_hi)
-        physics.data.ptr.ctrl[self.scene.arm_actuators] = tau
+        # through the world's motors: the actuation delay and torque constants of its truth apply
+        self._world.step(tau, 0)
 
     def after_substep(self, physics: Any, random_state: np.random.RandomState) -> None:
         world = self._world
@@ -204,6 +209,8 @@ class TableTennisTask(composer.Task):
         for frame in self._in_flight.pop_ready(t):
             self.tracker.process(frame)
         q, qd = world.encoders()
+        if qd is None:
+            qd = self._joint_velocity.update(q)
         f = self.tracker.filter
         pos = f.position_at(t)
         valid = pos is not None

@@ -1,12 +1,15 @@
 """The running world: one MuJoCo model and data, reset to a ball state and arm posture, stepped under torques.
 
-Two doors lead out: `encoders()` gives what the robot may know of itself (joint angles and velocities), and
-`ball_truth()` gives the ball's true state, for the judge, the recorder and the metrics only.
+Three doors lead out: `encoders()` gives what the robot may know of itself (joint angles and velocities; in a world
+with the `encoders` source, angles in whole counts and no velocity), `ball_truth()` the ball's true state and
+`joint_velocity_truth()` the arm's, for the judge, the recorder and the metrics only. The motors act on the
+commands given to `step` (in a world with the `delay` source, on those of a few control periods before).
 """
 
 from __future__ import annotations
 
 import copy
+from collections import deque
 
 import mujoco
 import numpy as np
@@ -60,6 +63,10 @@ class World:
         self._warning_counts = self.data.warning.number
         self._qacc = self.data.qacc
         self.truth = Truth()
+        # the arm's encoder quantum (None: exact angles and velocities) and the commands on their way to the
+        # motors (None: no delay), from the truth's arm
+        self._encoder_quantum: np.ndarray | None = None
+        self._commands_in_flight: deque | None = None
         if truth is not None:
             self.set_truth(truth)
 
@@ -72,6 +79,8 @@ class World:
         for part in (truth.physics, truth.arm):
             if part is not None:
                 part.apply(self.model, self.scene)
+        arm = truth.arm
+        self._encoder_quantum = None if arm is None else arm.encoder_resolution
 
     @property
     def time(self) -> float:
@@ -84,6 +93,10 @@ class World:
         d.qvel[s.arm_dof] = 0.0 if arm_qd is None else arm_qd
         self.set_ball(ball)
         mujoco.mj_forward(m, d)
+        delay = 0 if self.truth.arm is None else self.truth.arm.actuation_delay
+        # before the first command has come through, the motors give nothing
+        self._commands_in_flight = (deque(np.zeros(len(s.arm_actuators)) for _ in range(delay)) if delay
+                                    else None)
 
     def set_ball(self, ball: BallState) -> None:
         """Put the ball at `ball` (its state at the current time).
@@ -101,9 +114,14 @@ class World:
         d.qvel[self._bv] -= 0.5 * self.timestep * d.qacc[self._bv]
 
     def step(self, torque: np.ndarray | None = None, n: int = 1) -> None:
-        """Advance n physics steps; `torque` (joint order) replaces the motor commands if given."""
+        """Advance n physics steps; `torque` (joint order) is the next motor command if given: the motors act on
+        it now, or, with an actuation delay of k control periods, on the command given k calls before."""
         d = self.data
         if torque is not None:
+            in_flight = self._commands_in_flight
+            if in_flight is not None:
+                in_flight.append(np.array(torque, dtype=float))
+                torque = in_flight.popleft()
             d.ctrl[self._arm_u] = torque
         for _ in range(n):
             mujoco.mj_step(self.model, d)
@@ -118,8 +136,17 @@ class World:
         if counts[_BADQACC] or counts[_BADQPOS] or counts[_BADQVEL] or not np.isfinite(self._qacc).all():
             raise SimulationError(f"simulation unstable at t = {self.data.time:.4f} s")
 
-    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.data.qpos[self._arm_q].copy(), self.data.qvel[self._arm_v].copy()
+    def encoders(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The arm's joint angles and velocities as its encoders give them: exact, or (the `encoders` source)
+        angles rounded to whole counts and no velocity (None), which the brain must make itself."""
+        quantum = self._encoder_quantum
+        if quantum is None:
+            return self.data.qpos[self._arm_q].copy(), self.data.qvel[self._arm_v].copy()
+        return np.round(self.data.qpos[self._arm_q] / quantum) * quantum, None
+
+    def joint_velocity_truth(self) -> np.ndarray:
+        """The arm's true joint velocities: for the metrics and the recorder only, never for the brain."""
+        return self.data.qvel[self._arm_v].copy()
 
     def ball_truth(self) -> BallState:
         """Ground truth of the ball: never to be passed to the robot's brain."""
