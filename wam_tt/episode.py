@@ -61,7 +61,7 @@ class Episode:
 
     time: np.ndarray          # (T,) [s]
     q: np.ndarray             # (T, n) measured joint positions
-    qd: np.ndarray            # (T, n)
+    qd: np.ndarray            # (T, n) measured joint velocities (the true ones where the encoders give none)
     q_des: np.ndarray         # (T, n) desired
     qd_des: np.ndarray
     torque: np.ndarray        # (T, n) commanded (after saturation)
@@ -246,9 +246,10 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
             t = world.time
             q, qd = world.encoders()
             tau = brain.tick(t, q, qd, frames_in_flight.pop_ready(t), keep_log=keep_episode)
-            # the encoders' readings are kept always (two list appends): the joint peaks come from them at the end
+            # the encoders' readings are kept always (two list appends): the joint peaks come from them at the end;
+            # encoders that give no velocity leave the metrics the world's true one (never the brain's input)
             log_q.append(q)
-            log_qd.append(qd)
+            log_qd.append(qd if qd is not None else world.joint_velocity_truth())
             world.step(tau, 0)   # the motors hold this command for the whole control period
             for _ in range(substeps):
                 # mj_step itself, not World.step: one Python call less per physics step

@@ -20,6 +20,7 @@ from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
+from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.strategy.demonstration import Demonstration
 from wam_tt.strategy.hitting import HittingParams, HittingPlan, HittingPlanner
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
@@ -71,6 +72,8 @@ class Brain:
                                      strike_weights=strike_weights)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd))
+        # the joint velocities the brain makes itself, from encoders that give angles only (one tick a period)
+        self.joint_velocity = JointVelocityEstimator(self.robot.nq, dt)
         self.plan: HittingPlan | None = None
         self.log = BrainLog()
         self._static_points: list[np.ndarray] = []
@@ -81,8 +84,12 @@ class Brain:
         self._lead = s.strike_time + s.swing_back_time + 0.1
 
     # ---------------------------------------------------------------------------------------------- one tick
-    def tick(self, t: float, q: np.ndarray, qd: np.ndarray, frames: list[Frame], keep_log: bool = False
+    def tick(self, t: float, q: np.ndarray, qd: np.ndarray | None, frames: list[Frame], keep_log: bool = False
              ) -> np.ndarray:
+        """The torques of this control period from the encoders' angles `q` and velocities `qd` (None: encoders
+        that give angles only, and the brain estimates the velocities itself) and the frames delivered now."""
+        if qd is None:
+            qd = self.joint_velocity.update(q)
         updated = False
         for frame in frames:
             if keep_log:
