@@ -345,3 +345,59 @@ def test_the_rl_environment_delays_and_scales_its_actions_and_estimates_joint_ve
     observed, true = ts.observation["joint_vel"], physics.data.qvel[dof]
     assert np.isfinite(observed).all() and not np.array_equal(observed, true)
     np.testing.assert_allclose(observed, true, atol=0.05)
+
+
+# ---------------------------------------------------------------------------------------------- friction compensation
+def _track_sinusoid(truth: arm_truth.ArmTruth, friction_rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """The brain's controller on the world's arm of `truth`, tracking 0.3 rad at 0.5 Hz on every joint for 3 s:
+    the rms tracking error over the last second per joint, and the friction the controller identified."""
+    from wam_tt.robot.control import InverseDynamicsController
+    from wam_tt.robot.model import RobotModel
+
+    cfg = Config()
+    controller = InverseDynamicsController(RobotModel.from_config(cfg.robot, cfg.racket), np.array(cfg.robot.kp),
+                                           np.array(cfg.robot.kd), friction_rate=friction_rate, dt=CONTROL_DT)
+    world = world_of(truth)
+    substeps = round(CONTROL_DT / world.timestep)
+    amplitude, w = 0.3, 2 * np.pi * 0.5
+    errors = []
+    for k in range(1500):
+        t = k * CONTROL_DT
+        q_des = rest() + amplitude * np.sin(w * t)
+        qd_des, qdd_des = np.full(7, amplitude * w * np.cos(w * t)), np.full(7, -amplitude * w * w * np.sin(w * t))
+        q, qd = world.encoders()
+        world.step(controller.torque(q, qd, q_des, qd_des, qdd_des), substeps)
+        if t >= 2.0:
+            errors.append(q - q_des)
+    return np.sqrt(np.mean(np.square(errors), axis=0)), controller.friction
+
+
+def test_the_controller_identifies_the_joints_coulomb_friction_from_its_own_tracking():
+    # Coulomb friction alone (the modelled damping true): what the controller identifies is the drawn friction
+    truth = dataclasses.replace(arm_truth.draw(realistic("joint_friction"), 0), damping_scale=None)
+    error_without, unidentified = _track_sinusoid(truth, 0.0)
+    error_with, identified = _track_sinusoid(truth, 5.0)
+    assert not unidentified.any()
+    np.testing.assert_allclose(identified, truth.coulomb, rtol=0.1)
+    # the PD alone lags by f / Kp (0.1 rad on the last joint); compensated, every joint follows to a milliradian
+    assert error_without.max() > 0.05
+    assert error_with.max() < 0.003 < 0.1 * error_without.max()
+
+
+def test_without_friction_in_the_world_the_identified_friction_stays_small():
+    _, identified = _track_sinusoid(arm_truth.ArmTruth(), 5.0)
+    lower = np.array([RealismConfig().coulomb_proximal[0]] * 4 + [RealismConfig().coulomb_distal[0]] * 3)
+    assert np.all(identified < 0.5 * lower)
+
+
+def test_friction_identification_needs_a_period_and_a_rate_of_zero_or_more():
+    from wam_tt.robot.control import InverseDynamicsController
+    from wam_tt.robot.model import RobotModel
+
+    cfg = Config()
+    robot = RobotModel.from_config(cfg.robot, cfg.racket)
+    with pytest.raises(ValueError, match="dt"):
+        InverseDynamicsController(robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd), friction_rate=5.0)
+    with pytest.raises(ValueError, match="friction_rate"):
+        InverseDynamicsController(robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd), friction_rate=-1.0,
+                                  dt=CONTROL_DT)

@@ -3,6 +3,15 @@
 tau = M(q) q̈_d + C(q, q̇) q̇ + g(q) + D q̇  (RNEA on the measured state with the desired acceleration, plus the
 modelled joint damping) + Kp (q_d - q) + Kd (q̇_d - q̇), clipped to the actuator limits. Saturation is counted, so
 that a trial can report how often the arm asked for more than its motors give.
+
+The model has no dry friction; a real arm's joints have it (docs/realism.md: 0.5-2 N m on the WAM's shoulder and
+elbow, 0.05-0.3 N m on its wrist), and the PD pays for it with a tracking error of f / Kp (0.1 rad on the last
+joint). With `friction_rate` > 0 the controller identifies it from its own joint data as it moves: the PD torque
+that pushes along the desired motion is what the model left out, and integrating it at `friction_rate` (1/s)
+estimates each joint's Coulomb friction f̂ (kept >= 0: friction only resists), which is then added as a
+feed-forward f̂ tanh(q̇_d / v_s) (the desired velocity's sign, smooth: no chatter where the joint is to rest).
+This is the classic adaptive Coulomb compensation with the sign of the desired velocity as its regressor; in
+steady sliding f̂ approaches the true friction as exp(-friction_rate t).
 """
 
 from __future__ import annotations
@@ -11,22 +20,44 @@ import numpy as np
 
 from wam_tt.robot.model import RobotModel
 
+#: the desired speed [rad/s] over which the friction feed-forward changes sign (tanh(qd_des / v_s))
+FRICTION_SIGN_SPEED = 0.05
+#: the estimate learns only where the joint is to slide faster than this [rad/s]: around a reversal, where the
+#: joint sticks and the PD's torque also pays for its inertia, it would learn too much (measured: the landing
+#: error over 20 launcher trials, 0.077 m learning everywhere, 0.030 m above 0.2 rad/s, at friction_rate 5)
+FRICTION_ADAPT_SPEED = 0.2
+
 
 class InverseDynamicsController:
-    def __init__(self, model: RobotModel, kp: np.ndarray, kd: np.ndarray):
+    def __init__(self, model: RobotModel, kp: np.ndarray, kd: np.ndarray, friction_rate: float = 0.0,
+                 dt: float | None = None):
         n = model.nq
         self.model = model
         self.kp = np.asarray(kp, dtype=float)
         self.kd = np.asarray(kd, dtype=float)
         if self.kp.shape != (n,) or self.kd.shape != (n,):
             raise ValueError(f"kp and kd need {n} gains, one per joint; got {self.kp.shape} and {self.kd.shape}")
+        if friction_rate < 0:
+            raise ValueError(f"friction_rate must be >= 0, got {friction_rate}")
+        if friction_rate > 0 and (dt is None or dt <= 0):
+            raise ValueError("friction identification needs the control period dt > 0")
+        self.friction_rate, self.dt = friction_rate, dt
+        #: the identified Coulomb friction per joint [N m] (stays zero with friction_rate 0)
+        self.friction = np.zeros(n)
         self.steps = 0
         self.saturated_steps = 0
 
     def torque(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
                qdd_des: np.ndarray) -> np.ndarray:
-        tau = (self.model.inverse_dynamics(q, qd, qdd_des)
-               + self.kp * (q_des - q) + self.kd * (qd_des - qd))
+        position_feedback, velocity_feedback = self.kp * (q_des - q), self.kd * (qd_des - qd)
+        tau = self.model.inverse_dynamics(q, qd, qdd_des) + position_feedback + velocity_feedback
+        if self.friction_rate > 0:
+            feedback = position_feedback + velocity_feedback
+            direction = np.tanh(np.asarray(qd_des, dtype=float) / FRICTION_SIGN_SPEED)
+            tau = tau + self.friction * direction
+            sliding = np.abs(qd_des) > FRICTION_ADAPT_SPEED
+            self.friction = np.maximum(self.friction + self.friction_rate * self.dt * feedback * direction * sliding,
+                                       0.0)
         self.steps += 1
         if (np.abs(tau) > self.model.torque_limits).any():
             self.saturated_steps += 1
