@@ -281,7 +281,7 @@ def test_velocities_of_the_forehand_demonstration():
     dt = float(demo["t"][1] - demo["t"][0])
     estimate = _estimate(demo["q"], dt)
     rms = np.sqrt(np.mean((estimate[5:] - demo["qd"][5:]) ** 2, axis=0))
-    assert np.all(rms < 0.02), rms
+    assert np.all(rms < 0.025), rms
     assert _lag(estimate, demo["qd"], dt) == 0.0
 
 

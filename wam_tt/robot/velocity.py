@@ -6,19 +6,20 @@ jump by up to one count per period (1.6e-4 rad at 500 Hz: 0.08 rad/s) whenever a
 low-pass on it (a 2nd-order Butterworth) smooths the jumps but lags: over a strike, where joints accelerate at
 100 rad/s^2 and more, a cutoff of 120 Hz still leaves 0.2 rad/s rms of error on a 6 rad/s sinusoid, nearly all
 of it lag. So the estimate here is a tracking filter of angle, velocity and acceleration (constant-acceleration
-model; the fading-memory polynomial filter of Morrison, "Introduction to Sequential Smoothing and Prediction",
-2009, ch. 9, the alpha-beta-gamma filter whose three poles sit at theta = exp(-2 pi bandwidth dt)): it follows a
-constant acceleration with no lag, so what is left is the jerk's and the quantisation's.
+model: the fading-memory polynomial filter of degree 2, N. Morrison, "Introduction to Sequential Smoothing and
+Prediction", McGraw-Hill 1969, an alpha-beta-gamma filter whose three poles sit at theta = exp(-2 pi bandwidth
+dt)): it follows a constant acceleration with no lag, so what is left is the jerk's and the quantisation's.
 
-Measured on the WAM's encoder resolutions at 500 Hz (tests/test_realism_arm.py), rms error against the true
-derivative on a 6 rad/s, 3 Hz sinusoid from rest and on the forehand demonstration:
+Measured on the WAM's encoder resolutions at 500 Hz (bounds in tests/test_realism_arm.py), the rms error against the true
+derivative (the worst joint) on a 6 rad/s, 3 Hz sinusoid from rest (the strike's speed) and on the forehand
+demonstration (2.6 rad/s at most):
 
-    bandwidth [Hz]      20     40     60     80    100    150
-    sinusoid [rad/s]   0.26   0.06   0.03   0.02   0.02   0.03
-    forehand [rad/s]   0.010  0.006  0.010  0.014  0.018  0.025
+    bandwidth [Hz]      20     40     60     70     80    100    150
+    sinusoid [rad/s]   0.26   0.061  0.030  0.026  0.027  0.030  0.042
+    forehand [rad/s]   0.013  0.010  0.017  0.020  0.023  0.029  0.041
 
 Below 50 Hz the filter is too slow for the onset of a strike; above 100 Hz the quantisation comes through. The
-default, 70 Hz, sits between.
+default, 70 Hz, is the best at strike speed.
 """
 
 from __future__ import annotations
