@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 
 import mujoco
 import numpy as np
@@ -60,8 +61,9 @@ def test_ideal_world_and_other_groups_draw_no_arm():
 def test_draws_are_per_installation_within_their_ranges():
     cfg = realistic(*ARM_SOURCES)
     truth, r = arm_truth.draw(cfg, 1), cfg.realism
-    # the arm is the installation's: the same whatever the trial
+    # the arm is the installation's: the same whatever the trial; its description is plain JSON
     assert truth.describe() == arm_truth.draw(cfg, 2).describe()
+    assert json.loads(json.dumps(truth.describe())) == truth.describe()
     assert np.all((truth.coulomb[:4] >= r.coulomb_proximal[0]) & (truth.coulomb[:4] <= r.coulomb_proximal[1]))
     assert np.all((truth.coulomb[4:] >= r.coulomb_distal[0]) & (truth.coulomb[4:] <= r.coulomb_distal[1]))
     assert np.all(np.abs(truth.damping_scale - 1) <= r.viscous_error)
