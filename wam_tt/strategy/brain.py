@@ -71,7 +71,8 @@ class Brain:
         self.supervisor = Supervisor(demo, self.planner, self.rest, dt, SupervisorParams.from_config(s),
                                      strike_weights=strike_weights)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
-                                                    np.array(belief.robot.kd))
+                                                    np.array(belief.robot.kd),
+                                                    friction_rate=belief.robot.friction_adaptation, dt=dt)
         # the joint velocities the brain makes itself, from encoders that give angles only (one tick a period)
         self.joint_velocity = JointVelocityEstimator(self.robot.nq, dt)
         self.plan: HittingPlan | None = None
