@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -24,7 +26,8 @@ def test_point_on_the_optical_axis_lands_on_the_image_centre():
 
 
 def test_projection_matrix_agrees_with_project(cfg):
-    for cam in cameras_from_config(cfg.perception):
+    # P is the pinhole part: it agrees with `project` for a pinhole lens (k1 = 0)
+    for cam in cameras_from_config(dataclasses.replace(cfg.perception, distortion=0.0)):
         x = np.array([0.3, -0.5, 1.1])
         h = cam.projection @ np.append(x, 1.0)
         assert h[:2] / h[2] == pytest.approx(cam.project(x)[:2], abs=1e-9)

@@ -124,8 +124,9 @@ def _reference_triangulate(tri, detections):
 
 
 def test_float_triangulation_matches_the_numpy_formulation(cfg):
-    """The plain-float DLT, consensus and covariance give the numpy formulation's answers (25 % outliers)."""
-    p = dataclasses.replace(cfg.perception, outlier_rate=0.25, dropout_rate=0.05)
+    """The plain-float DLT, consensus and covariance give the numpy formulation's answers (25 % outliers).
+    Pinhole lenses: the reference has no undistortion step (tests/test_realism_cameras.py tests the lens)."""
+    p = dataclasses.replace(cfg.perception, outlier_rate=0.25, dropout_rate=0.05, distortion=0.0)
     rig = CameraRig(p, np.random.default_rng(3))
     tri = Triangulator(cameras_from_config(p), p.reprojection_threshold, p.pixel_noise)
     b = Launcher(cfg.launcher).sample(5)

@@ -184,7 +184,8 @@ class TableTennisTask(composer.Task):
         if now >= self._next_capture - 1e-9:
             # the rays must see the arm where it is now, not before the step
             mujoco.mj_kinematics(world.model, world.data)
-            self._in_flight.push(self._rig.capture(world.ball_position(), now, self._occluders))
+            vel = world.ball_truth().vel if self._rig.wants_velocity else None
+            self._in_flight.push(self._rig.capture(world.ball_position(), now, self._occluders, vel))
             self._next_capture += self._camera_period
 
     def after_step(self, physics: Any, random_state: np.random.RandomState) -> None:

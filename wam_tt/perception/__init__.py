@@ -1,7 +1,7 @@
 """Perception: what the robot knows of the ball, from camera pixels only (docs/design.md, the rule of honesty).
 
 The brain's side only: `Tracker` triangulates each delivered `camera_model.Frame` with the rig's calibration
-and feeds the contact-aware `BallFilter`, which predicts the crossing of the virtual hitting plane. The cameras
+(poses, intrinsics and lens k1 as the belief has them: each detection undistorted first) and feeds the contact-aware `BallFilter`, which predicts the crossing of the virtual hitting plane. The cameras
 that make the frames from the true ball are the world's (`world.cameras`); nothing here sees ground truth.
 """
 
@@ -15,8 +15,8 @@ from wam_tt.perception.ball_filter import BallFilter, CrossingPrediction
 from wam_tt.perception.triangulation import Point3, Triangulator
 
 if TYPE_CHECKING:
-    from wam_tt.camera_model import Frame
     from wam_tt.belief import Belief
+    from wam_tt.camera_model import Frame
 
 __all__ = ["BallFilter", "CrossingPrediction", "Point3", "Tracker", "Triangulator"]
 

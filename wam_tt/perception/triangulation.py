@@ -6,6 +6,10 @@ error) and is triangulated again from all its members. With four cameras one fal
 the point as long as two true detections agree. When every detection already agrees (the usual case) the pair
 search is skipped.
 
+Lenses: each detection is first undistorted with its camera's calibrated k1 (`camera_model.undistort`), so all
+the geometry below is the pinhole's; the reprojection threshold is in undistorted pixels (the same to a few
+per cent at k1 = 0.05). A rig of pinhole cameras (k1 = 0) skips this step entirely.
+
 Speed (200 frames per simulated second): everything is plain-float arithmetic on the cached calibration. Each
 detection's two DLT rows enter only through their 3 × 3 normal-equation block and right-hand side, computed once
 per frame; a subset's (depth-weighted) solve sums those blocks and solves the symmetric 3 × 3 system in closed
@@ -16,7 +20,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -76,6 +80,7 @@ class Triangulator:
         # per camera, as floats: rotation rows (right, down, forward), translation, focal length, principal point
         self._calib = [(*r.ravel().tolist(), *t.tolist(), float(f), float(c[0]), float(c[1]))
                        for r, t, f, c in zip(self._rot, self._t, self._f, self._c, strict=True)]
+        self._lensed = any(c.k1 != 0.0 for c in self.cameras)
 
     # ---------------------------------------------------------------------------------------------- core
 
@@ -176,6 +181,8 @@ class Triangulator:
         n = len(detections)
         if n < 2:
             return None
+        if self._lensed:
+            detections = [self._undistorted(d) for d in detections]
         thr = self.threshold
         rows = [self._rows(d) for d in detections]
         error = self._error
@@ -204,6 +211,11 @@ class Triangulator:
         if not all(e < thr for e in err):
             return None
         return self._point(x, sel, err, detections[0].capture_time)
+
+    def _undistorted(self, det: Measurement) -> Measurement:
+        """The detection moved to where the calibrated camera's pinhole would have put it."""
+        u, v = self.cameras[det.camera].undistort_pixel(det.u, det.v)
+        return replace(det, u=u, v=v)
 
     def _point(self, x: tuple[float, float, float], dets: Sequence[Measurement], err: list[float], time: float
                ) -> Point3:

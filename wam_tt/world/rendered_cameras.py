@@ -1,9 +1,13 @@
 """Rendered mode: each camera rendered by MuJoCo offscreen and the ball found by colour, as RTblob did.
 
 Like `world.cameras.CameraRig` it looks at the world (here its model and data: the picture is where ground
-truth enters) and returns the same `Frame` of pixel detections. Each camera is a MuJoCo free camera placed at the
-calibrated pose with the vertical field of view that matches the focal length, so the brain's pinhole
-calibration holds.
+truth enters) and returns the same `Frame` of pixel detections. Each camera is a MuJoCo free camera placed at its
+true pose (the calibrated one in the ideal world) with the vertical field of view that matches its focal length
+(a free camera cannot roll: a true pose's roll about the optical axis, 0.1° at most, is not rendered).
+MuJoCo renders a pinhole image centred on the optical axis, so the camera's principal point and lens are applied
+to the blob's centroid (exact for the centre point; the blob's shape is not distorted). Of a `RigTruth`'s faults
+it applies the stamps, the misses and the false blob; not the exposure offsets nor the blur, which would need the
+scene rendered at another instant or over the exposure (use the projected rig for those).
 The ball is the orange blob: pixels with high red, middling green and low blue; the detection is their centroid
 (in full-resolution pixel units, so the brain's calibration of the configured image applies unchanged).
 
@@ -12,6 +16,7 @@ Needs an OpenGL context: MUJOCO_GL=egl (or osmesa) before mujoco is imported; se
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from typing import TYPE_CHECKING
@@ -19,10 +24,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import ndimage
 
-from wam_tt.camera_model import Frame, Measurement, cameras_from_config
+from wam_tt.camera_model import Frame, Measurement, cameras_from_config, distort
 
 if TYPE_CHECKING:
     from wam_tt.config import PerceptionConfig
+    from wam_tt.world.camera_truth import RigTruth
     from wam_tt.world.cameras import LineOfSight
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -47,11 +53,19 @@ def largest_blob(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class RenderedRig:
     """The rig that renders images instead of projecting the true ball centre."""
 
-    def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator):
+    #: the rendered picture is the world at the exposure: no velocity needed (nor offsets nor blur applied)
+    wants_velocity = False
+
+    def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator, truth: RigTruth | None = None):
+        from wam_tt.world.cameras import Faults  # world.cameras imports this module lazily
+
         self.cfg, self.rng = cfg, rng
-        self.cameras = cameras_from_config(cfg)
-        self.small = cameras_from_config(cfg, cfg.render_width, cfg.render_height)
+        self.cameras = list(truth.cameras) if truth is not None else cameras_from_config(cfg)
         self.scale = cfg.width / cfg.render_width
+        # the rendered image: the same camera at the render resolution (focal scaled, pinhole, centred)
+        self.small = [dataclasses.replace(c, focal=c.focal / self.scale, width=cfg.render_width,
+                                          height=cfg.render_height, principal=None, k1=0.0) for c in self.cameras]
+        self.faults = Faults(truth) if truth is not None else None
         self._renderer = None
         self._model = None
         self._kinematics = None
@@ -64,7 +78,7 @@ class RenderedRig:
         # a private copy of the model: the free camera's field of view is a model setting
         self._model = copy.deepcopy(model)
         cam0 = self.small[0]
-        self._model.vis.global_.fovy = math.degrees(2.0 * math.atan(0.5 * cam0.height / cam0.focal))
+        self._model.vis.global_.fovy = self._fovy(cam0)
         self._kinematics = mujoco.mj_kinematics
         self._renderer = mujoco.Renderer(self._model, self.cfg.render_height, self.cfg.render_width)
         self._views = []
@@ -78,34 +92,54 @@ class RenderedRig:
             v.elevation = math.degrees(math.asin(fwd[2]))
             self._views.append(v)
 
-    def capture(self, true_ball_pos, time: float, occluders: LineOfSight) -> Frame:
+    @staticmethod
+    def _fovy(cam) -> float:
+        return math.degrees(2.0 * math.atan(0.5 * cam.height / cam.focal))
+
+    def _through_lens(self, k: int, u: float, v: float) -> tuple[float, float]:
+        """The pixel of camera k for the pinhole centred pixel (u, v) the renderer gives: its principal point
+        and lens applied."""
+        cam = self.cameras[k]
+        if cam.k1 == 0.0 and cam.principal is None:
+            return u, v
+        cx, cy = cam.centre
+        x, y = distort((u - 0.5 * cam.width) / cam.focal, (v - 0.5 * cam.height) / cam.focal, cam.k1)
+        return cam.focal * x + cx, cam.focal * y + cy
+
+    def capture(self, true_ball_pos, time: float, occluders: LineOfSight, true_ball_vel=None) -> Frame:
         """Render every camera from the world's data; ``true_ball_pos`` is not used (the image is the truth)."""
-        del true_ball_pos
+        del true_ball_pos, true_ball_vel
         if self._renderer is None:
             self._setup(occluders.model)
         # after mj_step the geom poses still describe the state before the step (1 ms, 5 mm of ball travel);
         # recompute them from qpos so the picture is taken at ``time``. Kinematics only: the next step redoes it.
         self._kinematics(occluders.model, occluders.data)
-        cfg, rng = self.cfg, self.rng
+        cfg, rng, faults = self.cfg, self.rng, self.faults
+        missed, blob, blob_wins, _ = faults.frame(len(self._views)) if faults is not None else (None, None, False,
+                                                                                                 None)
         detections = []
         for k, view in enumerate(self._views):
+            self._model.vis.global_.fovy = self._fovy(self.small[k])
             self._renderer.update_scene(occluders.data, camera=view)
             mask = ball_mask(self._renderer.render())
             draw = rng.random(3)
             if draw[0] < cfg.outlier_rate:
                 detections.append(Measurement(k, float(draw[1] * cfg.width), float(draw[2] * cfg.height), time))
                 continue
-            if draw[0] < cfg.outlier_rate + cfg.dropout_rate:
-                continue
-            rows, cols = largest_blob(mask)
-            if rows.size == 0:   # no orange pixel: the ball is out of view or hidden
-                continue
-            # pixel centres are at +0.5; scale the low-resolution centroid to the calibrated image
-            u = (cols.mean() + 0.5) * self.scale
-            v = (rows.mean() + 0.5) * self.scale
-            detections.append(Measurement(k, float(u), float(v), time))
+            pixel = None
+            if draw[0] >= cfg.outlier_rate + cfg.dropout_rate and not (missed is not None and missed[k]):
+                rows, cols = largest_blob(mask)
+                if rows.size:   # else no orange pixel: the ball is out of view or hidden
+                    # pixel centres are at +0.5; scale the low-resolution centroid to the calibrated image
+                    pixel = self._through_lens(k, (cols.mean() + 0.5) * self.scale,
+                                               (rows.mean() + 0.5) * self.scale)
+            if blob is not None and blob.camera == k and (pixel is None or blob_wins):
+                pixel = (blob.u, blob.v)
+            if pixel is not None:
+                detections.append(Measurement(k, float(pixel[0]), float(pixel[1]), time))
         delay = cfg.latency + cfg.latency_jitter * float(rng.random())
-        return Frame(time, time + delay, tuple(detections))
+        frame = Frame(time, time + delay, tuple(detections))
+        return frame if faults is None else faults.stamped(frame)
 
     def close(self) -> None:
         if self._renderer is not None:
