@@ -1,7 +1,7 @@
 """Benchmark of perception: triangulation, filter and hitting-plane prediction against ground truth.
 
 Usage: python scripts/bench_perception.py [--flights N] [--serves N] [--plane-y Y] [--png OUT.png] [--json]
-       [--config FILE] [--set key=value ...]
+       [--profile ideal|realistic] [--config FILE] [--set key=value ...]
 
 Balls from the launcher (seeds 0..N-1) and from the real serves (data/real_serves.json, CC-BY 4.0, Google LLC;
 see data/README.md) fly in the MuJoCo world with the arm holding its rest posture, out of the ball's way. The world
@@ -9,6 +9,10 @@ side records the true flight and the camera frames (occlusion by the arm, racket
 side then replays the frames in delivery order, exactly as it would receive them, and is asked for the crossing of
 the virtual hitting plane at fixed times before the true crossing. `--json` prints the figures as one JSON object
 on the last line. Bad configuration: one line on stderr, exit status 2.
+`--profile` picks the world (`realism.profile`): `ideal`, where the world is what the brain believes, or
+`realistic`, where each flight's world is drawn from `realism` (world.truth: the ball's physics, the cameras' true
+poses, lenses, timing and faults; docs/realism.md) while the brain keeps its calibration. Without it both run and
+every figure is printed side by side (ideal | realistic), the JSON then holding one object per profile.
 The figure goes to out/perception_prediction.png unless `--png` says otherwise (docs/perception.md's is
 `--png docs/img/perception_prediction.png`).
 """
@@ -31,7 +35,9 @@ from wam_tt.package_data import DATA_DIR
 from wam_tt.perception import Tracker, Triangulator
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
+from wam_tt.world import camera_truth
 from wam_tt.world import scene as scene_mod
+from wam_tt.world import truth as world_truth
 from wam_tt.world.cameras import CameraRig
 from wam_tt.world.launcher import BallState, Launcher, load_ball_states
 from wam_tt.world.occlusion import Occluders
@@ -42,16 +48,20 @@ REAL_SERVES = DATA_DIR / "real_serves.json"
 LEAD_TIMES = (0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1, 0.05)
 OUTLIER_PERCENTS = (1, 10, 25)
 FAILURE_M = 0.02  # a triangulated point further than a ball radius from the truth counts as a failure
+PROFILES = ("ideal", "realistic")
 
 
 @dataclass
 class Flight:
-    """World-side record of one flight: truth at every physics step, the frames, the true plane crossing."""
+    """World-side record of one flight: truth at every physics step, the frames (and their true capture times: a
+    realistic frame's stamp is off), the true plane crossing."""
 
+    seed: int
     times: np.ndarray
     pos: np.ndarray
     vel: np.ndarray
     frames: list[Frame]
+    frame_times: list[float]
     frame_us: list[float]
     crossing_time: float | None
     crossing_pos: np.ndarray | None
@@ -72,24 +82,27 @@ class Bench:
 
     def record(self, ball: BallState, seed: int, plane_y: float, max_time: float = 2.0) -> Flight:
         w, cfg = self.world, self.cfg
+        truth = world_truth.draw(cfg, seed)   # nothing but the configured world unless realistic
+        w.set_truth(truth)
         w.reset(ball, self.rest)
-        rig = CameraRig(cfg.perception, np.random.default_rng([seed, 4]))
+        rig = CameraRig(cfg.perception, np.random.default_rng([seed, 4]), truth.cameras)
         occ = Occluders(w.model, w.data, w.scene.ball_body)
         zeros = np.zeros_like(self.rest)
-        times, pos, vel, frames, frame_us = [], [], [], [], []
+        times, pos, vel, frames, frame_times, frame_us = [], [], [], [], [], []
         n_steps = round(max_time / cfg.physics.timestep)
         tau = zeros
         for i in range(n_steps + 1):
-            truth = w.ball_truth()
+            ball_now = w.ball_truth()
             t = w.time
             times.append(t)
-            pos.append(truth.pos)
-            vel.append(truth.vel)
+            pos.append(ball_now.pos)
+            vel.append(ball_now.vel)
             if i % self.camera_every == 0:
                 t0 = time.perf_counter()
-                frames.append(rig.capture(truth.pos, t, occ))
+                frames.append(rig.capture(ball_now.pos, t, occ, ball_now.vel))
                 frame_us.append((time.perf_counter() - t0) * 1e6)
-            if truth.pos[1] < plane_y - 0.2 or truth.pos[2] < 0.1:
+                frame_times.append(t)
+            if ball_now.pos[1] < plane_y - 0.2 or ball_now.pos[2] < 0.1:
                 break
             if i % self.substeps == 0:
                 q, qd = w.encoders()
@@ -97,7 +110,8 @@ class Bench:
             w.step(tau)
         times, pos, vel = np.array(times), np.array(pos), np.array(vel)
         ct, cp = _crossing(times, pos, plane_y)
-        return Flight(times, pos, vel, frames, frame_us, ct, cp, _bounced_on_robot_half(pos, vel, cfg))
+        return Flight(seed, times, pos, vel, frames, frame_times, frame_us, ct, cp,
+                      _bounced_on_robot_half(pos, vel, cfg))
 
 
 def _crossing(times, pos, plane_y):
@@ -156,21 +170,25 @@ def replay_brain(cfg: config_mod.Config, flight: Flight, plane_y: float, lead_ti
 
 
 def triangulation_figures(cfg: config_mod.Config, flights: list[Flight], percent: int, seed: int) -> dict:
-    """Triangulation error over the true flight positions at 200 Hz, at a given outlier rate (no occlusion)."""
+    """Triangulation error over the true flight positions at 200 Hz, at a given outlier rate (no occlusion).
+
+    The world's cameras of each flight are its truth's (realistic: off the calibration, with their faults); the
+    triangulator has the calibration. The sensor's own draws run on one stream over all flights."""
     p = replace(cfg.perception, outlier_rate=percent / 100)
-    rig = CameraRig(p, np.random.default_rng([seed, percent]))
+    rng = np.random.default_rng([seed, percent])
     tri = Triangulator(cameras_from_config(p), p.reprojection_threshold, p.pixel_noise)
     clean = replace(p, outlier_rate=0.0, dropout_rate=0.0, pixel_noise=0.0)
     view = CameraRig(clean, np.random.default_rng(0))
     errors, failures, n = [], 0, 0
     for fl in flights:
-        for f in fl.frames:
-            k = round((f.capture_time - fl.times[0]) / cfg.physics.timestep)
+        rig = CameraRig(p, rng, camera_truth.draw(cfg, fl.seed))
+        for t in fl.frame_times:
+            k = round((t - fl.times[0]) / cfg.physics.timestep)
             truth = fl.pos[k]
-            if len(view.capture(truth, f.capture_time).detections) < 2:
+            if len(view.capture(truth, t).detections) < 2:
                 continue  # fewer than two cameras could see it at all
             n += 1
-            point = tri.triangulate(rig.capture(truth, f.capture_time).detections)
+            point = tri.triangulate(rig.capture(truth, t, None, fl.vel[k]).detections)
             err = np.inf if point is None else float(np.linalg.norm(point.position - truth))
             failures += err > FAILURE_M
             if np.isfinite(err):
@@ -249,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=None)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--profile", choices=PROFILES, default=None,
+                    help="the world: ideal or realistic (realism.profile); default: both, side by side")
     args = ap.parse_args(argv)
     try:
         cfg = config_mod.load(args.config, args.set)
@@ -257,6 +277,28 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
+    profiles = PROFILES if args.profile is None else (args.profile,)
+    runs = {name: bench_profile(replace(cfg, realism=replace(cfg.realism, profile=name)), serves, args)
+            for name in profiles}
+    if args.png and str(args.png) not in ("", "."):  # --png "" turns the figure off
+        args.png.parent.mkdir(parents=True, exist_ok=True)
+        curves = {}
+        for name, (figures, launcher_curve, serve_curve) in runs.items():
+            tag = "" if len(runs) == 1 else f" ({name})"
+            curves[f"launcher{tag}"] = launcher_curve
+            if figures["real_serves"]["flights"]:
+                curves[f"real serves{tag}"] = serve_curve
+        plot(curves, args.png)
+    figures = {name: run[0] for name, run in runs.items()}
+    _print_table(figures)
+    if args.json:
+        print(json.dumps(figures[profiles[0]] if len(profiles) == 1 else figures))
+    return 0
+
+
+def bench_profile(cfg: config_mod.Config, serves: list[BallState], args: argparse.Namespace
+                  ) -> tuple[dict, dict, dict]:
+    """Every figure of one world: the figures, the launcher's and the serves' prediction curves."""
     wall0 = time.perf_counter()
     bench = Bench(cfg)
     launcher = Launcher(cfg.launcher)
@@ -272,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     update_us = [u for r in results for u in r["update_us"]]
     tri_us = [u for r in results for u in r["triangulate_us"]]
     figures = {
+        "profile": cfg.realism.profile,
         "plane_y": args.plane_y,
         "flights": len(results),
         "triangulation_median_mm": {k: v["median_mm"] for k, v in tri.items()},
@@ -290,39 +333,53 @@ def main(argv: list[str] | None = None) -> int:
                         "filter_state": state_figures(serve_results) if serve_results else None},
         "wall_s": time.perf_counter() - wall0,
     }
-    if args.png and str(args.png) not in ("", "."):  # --png "" turns the figure off
-        args.png.parent.mkdir(parents=True, exist_ok=True)
-        plot({"launcher": launcher_curve, "real serves": serve_curve} if serve_results else
-             {"launcher": launcher_curve}, args.png)
-    _print_table(figures)
-    if args.json:
-        print(json.dumps(figures))
-    return 0
+    return figures, launcher_curve, serve_curve
 
 
 def _pick(entry: dict) -> dict:
     return {k: entry.get(k) for k in ("median_m", "p95_m", "timing_median_s", "n", "missing")}
 
 
-def _print_table(f: dict) -> None:
-    print(f"plane y = {f['plane_y']} m, {f['flights']} launcher flights, "
-          f"{f['real_serves']['flights']}/{f['real_serves']['sampled']} real serves reaching it after a bounce")
+def _print_table(by_profile: dict[str, dict]) -> None:
+    """The figures of each profile; with two, each number as `ideal | realistic` in the same line."""
+    runs = list(by_profile.values())
+    f = runs[0]
+
+    def each(fmt, get) -> str:
+        return " | ".join(format(get(r), fmt) for r in runs)
+
+    if len(runs) > 1:
+        print(f"profile: {' | '.join(by_profile)}")
+    print(f"plane y = {f['plane_y']} m, {each('d', lambda r: r['flights'])} launcher flights, "
+          f"{each('d', lambda r: r['real_serves']['flights'])}/{f['real_serves']['sampled']} real serves reaching "
+          f"it after a bounce")
     for k in f["triangulation_median_mm"]:
-        print(f"triangulation at {k:>2} % outliers: median {f['triangulation_median_mm'][k]:.2f} mm, "
-              f"p95 {f['triangulation_p95_mm'][k]:.2f} mm, failures {100 * f['triangulation_failure_rate'][k]:.2f} %")
-    s = f["filter_state"]
-    print(f"filter state: position median {s['position_median_mm']:.2f} mm, p95 {s['position_p95_mm']:.2f} mm; "
-          f"velocity median {s['velocity_median_m_s']:.3f} m/s, p95 {s['velocity_p95_m_s']:.3f} m/s")
-    for name, curve in (("launcher", f["prediction_curve"]), ("real serves", f["real_serves"]["prediction_curve"])):
+        print(f"triangulation at {k:>2} % outliers: median {each('.2f', lambda r, k=k: r['triangulation_median_mm'][k])} "
+              f"mm, p95 {each('.2f', lambda r, k=k: r['triangulation_p95_mm'][k])} mm, "
+              f"failures {each('.2f', lambda r, k=k: 100 * r['triangulation_failure_rate'][k])} %")
+    print(f"filter state: position median {each('.2f', lambda r: r['filter_state']['position_median_mm'])} mm, "
+          f"p95 {each('.2f', lambda r: r['filter_state']['position_p95_mm'])} mm; "
+          f"velocity median {each('.3f', lambda r: r['filter_state']['velocity_median_m_s'])} m/s, "
+          f"p95 {each('.3f', lambda r: r['filter_state']['velocity_p95_m_s'])} m/s")
+    for name, curve_of in (("launcher", lambda r: r["prediction_curve"]),
+                           ("real serves", lambda r: r["real_serves"]["prediction_curve"])):
         print(f"hitting point, {name}: lead [ms] -> median / p95 [cm], timing median [ms]")
-        for lead, v in curve.items():
-            if v.get("n"):
-                print(f"  {1e3 * float(lead):5.0f}  {100 * v['median_m']:6.2f} / {100 * v['p95_m']:6.2f}"
-                      f"   {1e3 * v['timing_median_s']:6.2f}   (n = {v['n']}, no prediction: {v['missing']})")
-    print(f"speed: filter update + plane prediction {f['filter_update_us']:.1f} us (median), "
-          f"p99 {f['filter_update_p99_us']:.1f} us; camera frame {f['camera_frame_us']:.1f} us; "
-          f"triangulation {f['triangulation_frame_us']:.1f} us per frame (median), "
-          f"mean {f['triangulation_frame_mean_us']:.1f} us")
+        for lead in curve_of(f):
+            entries = [curve_of(r).get(lead, {}) for r in runs]
+            if not all(v.get("n") for v in entries):
+                continue
+
+            def cell(fmt, key, scale, entries=entries) -> str:
+                return " | ".join(format(scale * v[key], fmt) for v in entries)
+
+            print(f"  {1e3 * float(lead):5.0f}  {cell('6.2f', 'median_m', 100)} / {cell('6.2f', 'p95_m', 100)}"
+                  f"   {cell('6.2f', 'timing_median_s', 1e3)}   (n = {cell('d', 'n', 1)}, "
+                  f"no prediction: {cell('d', 'missing', 1)})")
+    print(f"speed: filter update + plane prediction {each('.1f', lambda r: r['filter_update_us'])} us (median), "
+          f"p99 {each('.1f', lambda r: r['filter_update_p99_us'])} us; "
+          f"camera frame {each('.1f', lambda r: r['camera_frame_us'])} us; "
+          f"triangulation {each('.1f', lambda r: r['triangulation_frame_us'])} us per frame (median), "
+          f"mean {each('.1f', lambda r: r['triangulation_frame_mean_us'])} us")
 
 
 if __name__ == "__main__":
