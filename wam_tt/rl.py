@@ -163,6 +163,7 @@ class TableTennisTask(composer.Task):
         world.set_truth(truth)
         world.reset(initial_ball(self.cfg, self.scenario, seed, self._ball_states), self._rest)
         self._rig = make_rig(self.cfg, camera_rng(seed), truth.cameras)
+        self._ball_before = world.ball_position()
         self._in_flight = DelayLine()
         self._next_capture = 0.0
         self.judge = Judge(self.scene)
@@ -181,12 +182,16 @@ class TableTennisTask(composer.Task):
         world = self._world
         now = world.time
         self.judge.observe(world.model, world.data, now)
+        ball = world.ball_position()
         if now >= self._next_capture - 1e-9:
             # the rays must see the arm where it is now, not before the step
             mujoco.mj_kinematics(world.model, world.data)
-            vel = world.ball_truth().vel if self._rig.wants_velocity else None
-            self._in_flight.push(self._rig.capture(world.ball_position(), now, self._occluders, vel))
+            # the ball's true velocity for unsynchronised or blurred cameras: over the last step (MuJoCo's own
+            # step-mean velocity), as the environment never reads the ball's full true state
+            vel = (ball - self._ball_before) / world.timestep if self._rig.wants_velocity else None
+            self._in_flight.push(self._rig.capture(ball, now, self._occluders, vel))
             self._next_capture += self._camera_period
+        self._ball_before = ball
 
     def after_step(self, physics: Any, random_state: np.random.RandomState) -> None:
         self._step += 1
