@@ -368,3 +368,66 @@ def test_switching_a_fault_off_leaves_the_others_frames():
         b = rig_b.capture(BALL, 0.005 * i)
         assert [m.camera for m in a.detections] == [m.camera for m in b.detections]
         assert a.delivery_time == b.delivery_time
+
+
+# ------------------------------------------------------------------------------------------------ rendered rig
+
+RENDERED = r"""
+import json
+import numpy as np
+from wam_tt import config
+from wam_tt.camera_model import cameras_from_config
+from wam_tt.world import camera_truth
+from wam_tt.world.cameras import make_rig
+from wam_tt.world.occlusion import Occluders
+from wam_tt.world.launcher import BallState
+from wam_tt.world.sim import World
+
+# calibration errors far larger than realism.md's, so that the true and the calibrated cameras differ by pixels
+cfg = config.from_dict({"perception": {"rendered": True, "outlier_rate": 0.0, "dropout_rate": 0.0,
+                                       "render_width": 320, "render_height": 240, "distortion": 0.1},
+                        "realism": {"profile": "realistic", "sources": ["camera_pose", "intrinsics", "distortion"],
+                                    "camera_rotation_error": [1.0, 1.5], "principal_point_error": 10.0,
+                                    "focal_error": 0.03, "distortion_error": 0.5}})
+truth = camera_truth.draw(cfg, 0)
+world = World(cfg)
+rest = np.array(cfg.robot.rest_posture)
+rig = make_rig(cfg, np.random.default_rng(0), truth)
+occ = Occluders(world.model, world.data, world.scene.ball_body)
+calibrated = cameras_from_config(cfg.perception)
+to_true, to_calibrated = [], []
+for x in ([0.1, -0.4, 1.0], [0.5, -1.5, 0.6], [-0.5, 0.8, 1.2], [0.3, 0.2, 1.4]):
+    world.reset(BallState(np.array(x), np.zeros(3), np.zeros(3)), rest)
+    for m in rig.capture(None, world.time, occ).detections:
+        uv = np.array([m.u, m.v])
+        to_true.append(float(np.hypot(*(uv - truth.cameras[m.camera].project(x)[:2]))))
+        to_calibrated.append(float(np.hypot(*(uv - calibrated[m.camera].project(x)[:2]))))
+rig.close()
+print("RESULT " + json.dumps([to_true, to_calibrated]))
+"""
+
+
+def test_the_rendered_rig_sees_through_the_true_cameras():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    failures = []
+    for backend in ("egl", "osmesa"):
+        env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
+        out = subprocess.run([sys.executable, "-c", RENDERED], capture_output=True, text=True, env=env, timeout=120,
+                             check=False)
+        lines = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
+        if out.returncode == 0 and lines:
+            break
+        failures.append(f"{backend}: {(out.stderr.strip().splitlines() or ['no output'])[-1]}")
+    else:
+        if all("GL" in f for f in failures):
+            pytest.skip("no offscreen OpenGL context: " + "; ".join(failures))
+        pytest.fail("rendered capture failed: " + "; ".join(failures))
+    to_true, to_calibrated = json.loads(lines[0][len("RESULT "):])
+    assert len(to_true) >= 12
+    # the centroid of a small blob is good to about a pixel; the calibrated cameras are pixels off
+    assert np.median(to_true) < 1.5 and max(to_true) < 3.0
+    assert np.median(to_calibrated) > 5.0

@@ -2,10 +2,10 @@
 
 Like `world.cameras.CameraRig` it looks at the world (here its model and data: the picture is where ground
 truth enters) and returns the same `Frame` of pixel detections. Each camera is a MuJoCo free camera placed at its
-true pose (the calibrated one in the ideal world) with the vertical field of view that matches its focal length
-(a free camera cannot roll: a true pose's roll about the optical axis, 0.1° at most, is not rendered).
-MuJoCo renders a pinhole image centred on the optical axis, so the camera's principal point and lens are applied
-to the blob's centroid (exact for the centre point; the blob's shape is not distorted). Of a `RigTruth`'s faults
+true optical axis (the calibrated one in the ideal world) with the vertical field of view that matches its focal
+length. MuJoCo renders a pinhole image centred on the optical axis, levelled (a free camera cannot roll), so the
+camera's roll about its axis, principal point and lens are applied to the blob's centroid (exact for the centre
+point; the blob's shape is not rotated nor distorted). Of a `RigTruth`'s faults
 it applies the stamps, the misses and the false blob; not the exposure offsets nor the blur, which would need the
 scene rendered at another instant or over the exposure (use the projected rig for those).
 The ball is the orange blob: pixels with high red, middling green and low blue; the detection is their centroid
@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import ndimage
 
-from wam_tt.camera_model import Frame, Measurement, cameras_from_config, distort
+from wam_tt.camera_model import Camera, Frame, Measurement, cameras_from_config, distort
 
 if TYPE_CHECKING:
     from wam_tt.config import PerceptionConfig
@@ -66,6 +66,10 @@ class RenderedRig:
         self.small = [dataclasses.replace(c, focal=c.focal / self.scale, width=cfg.render_width,
                                           height=cfg.render_height, principal=None, k1=0.0) for c in self.cameras]
         self.faults = Faults(truth) if truth is not None else None
+        # the true camera's image axes in those of the levelled free camera on the same optical axis (2 × 2)
+        self._roll = None if truth is None else [
+            c.rotation[:2] @ Camera.look_at(0, c.position, c.position + c.rotation[2], 1.0, 1, 1).rotation[:2].T
+            for c in self.cameras]
         self._renderer = None
         self._model = None
         self._kinematics = None
@@ -97,13 +101,17 @@ class RenderedRig:
         return math.degrees(2.0 * math.atan(0.5 * cam.height / cam.focal))
 
     def _through_lens(self, k: int, u: float, v: float) -> tuple[float, float]:
-        """The pixel of camera k for the pinhole centred pixel (u, v) the renderer gives: its principal point
-        and lens applied."""
+        """The pixel of camera k for the levelled, centred pinhole pixel (u, v) the renderer gives: its roll,
+        principal point and lens applied."""
         cam = self.cameras[k]
-        if cam.k1 == 0.0 and cam.principal is None:
+        if cam.k1 == 0.0 and cam.principal is None and self._roll is None:
             return u, v
         cx, cy = cam.centre
-        x, y = distort((u - 0.5 * cam.width) / cam.focal, (v - 0.5 * cam.height) / cam.focal, cam.k1)
+        x, y = (u - 0.5 * cam.width) / cam.focal, (v - 0.5 * cam.height) / cam.focal
+        if self._roll is not None:
+            (a, b), (c, d) = self._roll[k].tolist()
+            x, y = a * x + b * y, c * x + d * y
+        x, y = distort(x, y, cam.k1)
         return cam.focal * x + cx, cam.focal * y + cy
 
     def capture(self, true_ball_pos, time: float, occluders: LineOfSight, true_ball_vel=None) -> Frame:
