@@ -1,8 +1,9 @@
 """Perception: what the robot knows of the ball, from camera pixels only (docs/design.md, the rule of honesty).
 
 The brain's side only: `Tracker` triangulates each delivered `camera_model.Frame` with the rig's calibration
-(poses, intrinsics and lens k1 as the belief has them: each detection undistorted first) and feeds the contact-aware `BallFilter`, which predicts the crossing of the virtual hitting plane. The cameras
-that make the frames from the true ball are the world's (`world.cameras`); nothing here sees ground truth.
+(poses, intrinsics and lens k1 as the belief has them: each detection is undistorted first) and feeds the
+contact-aware `BallFilter`, which predicts the crossing of the virtual hitting plane. The cameras that make the
+frames from the true ball are the world's (`world.cameras`); nothing here sees ground truth.
 """
 
 from __future__ import annotations
