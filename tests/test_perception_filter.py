@@ -34,7 +34,8 @@ def bench():
 
 @pytest.fixture(scope="module")
 def cfg():
-    return config.from_dict({})
+    # the filter against MuJoCo in the world the brain believes (the realistic one's figures: bench_perception)
+    return config.from_dict({"realism": {"profile": "ideal"}})
 
 
 @pytest.fixture(scope="module")

@@ -31,7 +31,8 @@ LINKS = [f"wam_link{i}" for i in range(1, 8)] + ["racket"]
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    cfg = load()
+    # the world the brain believes: the filter's ellipsoid is a statement about it (realistic: bench_perception)
+    cfg = load(None, ['realism.profile="ideal"'])
     result, episode = run_trial(cfg, "launcher", 0, keep_episode=True)
     path = recording.record_episode(cfg, result, episode, tmp_path_factory.mktemp("rrd") / "trial.rrd")
     return cfg, result, episode, path
