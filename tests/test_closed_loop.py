@@ -138,8 +138,9 @@ def test_a_ball_that_would_not_bounce_on_the_robots_half_is_flagged_long():
 
 def test_a_long_serve_bouncing_at_the_plane_is_hit_on_a_plane_behind_it():
     """Serve 826 bounces at y = -0.86 m, just before the hitting plane (-0.9 m): there it is at the table and on
-    the plane nearer the table it is still falling; on the fallback plane behind (-1.1 m) it has risen again."""
-    cfg = load(CONFIGS_DIR / "serves.toml")
+    the plane nearer the table it is still falling; on the fallback plane behind (-1.1 m) it has risen again.
+    In the world the brain believes: a marginal ball, which the realistic cameras' errors may cost."""
+    cfg = load(CONFIGS_DIR / "serves.toml", ['realism.profile="ideal"'])
     result, _ = run_trial(cfg, "replay", 826)
     assert result.returned
     # without the planes to fall back on, the robot never gets a plan for it
