@@ -35,7 +35,8 @@ class BurstyMisses:
 
     A camera leaves the bad state with probability 1/burst per frame, so its bursts last `burst` frames on
     average (geometric); it enters it with probability rate / (burst (1 - rate)), so that the chain spends the
-    fraction `rate` of the frames in it. The first frame's state is drawn from that stationary share."""
+    fraction `rate` of the frames in it (possible while rate <= burst / (burst + 1); above, the chain enters the
+    bad state every good frame and misses less than `rate`). It starts in its stationary distribution."""
 
     def __init__(self, rates, bursts, rng: np.random.Generator):
         rates, bursts = np.asarray(rates, dtype=float), np.asarray(bursts, dtype=float)
