@@ -11,16 +11,25 @@ from wam_tt.episode import run_trial
 from wam_tt.package_data import CONFIGS_DIR
 
 
+# The racket's speed and direction at the hit, and the hitting-point prediction: in the world the brain believes the
+# strike is as planned to a few per cent; in the realistic one the arm's unmodelled friction, inertials, delay and
+# torque constants and the ball's and cameras' errors widen them (docs/realism.md: over 500 launcher trials the
+# median speed error goes from 1.6 to 3.3 %, its p95 from 3.7 to 15 %, the prediction's median from 0.95 to 1.6 cm)
+WORLDS = {"ideal": (CONFIGS_DIR / "ideal.toml", 0.1, 10.0, 0.03), "realistic": (None, 0.3, 12.0, 0.045)}
+
+
+@pytest.mark.parametrize("world", WORLDS)
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_launcher_balls_are_returned_within_the_mpi_limits(seed):
-    result, episode = run_trial(load(), "launcher", seed, keep_episode=True)
+def test_launcher_balls_are_returned_within_the_mpi_limits(seed, world):
+    path, max_speed_error, max_angle_error, max_prediction_error = WORLDS[world]
+    result, episode = run_trial(load(path), "launcher", seed, keep_episode=True)
     assert result.outcome == "returned" and result.hit
     x, y = result.landing_xy
     assert 0 < y < 1.37 and abs(x) < 0.7625
     assert np.hypot(x - result.target_xy[0], y - result.target_xy[1]) < 0.3
     extra = result.extra
-    assert extra["racket_speed_error"] < 0.1 and extra["racket_angle_error_deg"] < 10
-    assert result.prediction_error_m < 0.03
+    assert extra["racket_speed_error"] < max_speed_error and extra["racket_angle_error_deg"] < max_angle_error
+    assert result.prediction_error_m < max_prediction_error
     assert extra["peak_joint_speed"] <= 10.0 and extra["peak_desired_joint_acceleration"] <= 200.0
     assert extra["joint_limit_violation_rad"] == 0.0 and extra["torque_saturation"] < 0.05
     assert extra["stages"][:4] == ["await", "swing_back", "strike", "follow_through"]
