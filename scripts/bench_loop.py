@@ -1,6 +1,9 @@
 """Cost of the closed loop per simulated second, beside bare mj_step of the same scene, and where the time goes.
 
-    python scripts/bench_loop.py [--trials 10] [--duration 3.0] [--json]
+    python scripts/bench_loop.py [--trials 10] [--duration 3.0] [--profile realistic|ideal] [--json]
+
+The world is the default, realistic one (its truth drawn per trial: docs/realism.md), or with `--profile ideal`
+the world of configs/ideal.toml, the robot's belief.
 
 1. Whole trials of the launcher scenario (`trial.duration` simulated seconds each, no early stop: the judge's
    verdict is ignored so every trial runs its full length): wall time per simulated second and the real-time
@@ -31,7 +34,8 @@ import numpy as np
 from _machine import describe
 
 from wam_tt import episode
-from wam_tt.config import load
+from wam_tt.config import PROFILES, load
+from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.strategy.hitting import HittingPlanner
@@ -126,9 +130,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--duration", type=float, default=3.0)
+    parser.add_argument("--profile", choices=PROFILES, default="realistic",
+                        help="the world: realistic (the default) or ideal (configs/ideal.toml)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    cfg = load(None, [f"trial.duration={args.duration}"])
+    cfg = load(CONFIGS_DIR / "ideal.toml" if args.profile == "ideal" else None, [f"trial.duration={args.duration}"])
     episode.run_trial(cfg, "launcher", 0)   # warm up: scene compilation, caches
     with full_length():
         pairs = paired_trials(cfg, args.trials)
@@ -140,8 +146,8 @@ def main() -> None:
     ratio = {clock: sorted(p[clock] / p["bare_" + clock] for p in pairs) for clock in ("cpu", "wall")}
     median = {clock: float(np.median(r)) for clock, r in ratio.items()}
     print(describe())
-    print(f"closed loop, launcher, {args.trials} trials of {args.duration:.1f} s (run to the end), each paired with "
-          f"bare mj_step of the same scene for as long")
+    print(f"closed loop, launcher, {args.profile} world, {args.trials} trials of {args.duration:.1f} s (run to the "
+          f"end), each paired with bare mj_step of the same scene for as long")
     print(f"  {'':34s} {'CPU':>10s} {'wall':>10s}")
     print(f"  {'closed loop, ms per simulated s':34s} {total['cpu'] / sim * 1e3:10.1f} {total['wall'] / sim * 1e3:10.1f}")
     print(f"  {'bare mj_step, ms per simulated s':34s} {total['bare_cpu'] / sim * 1e3:10.1f} "
