@@ -84,6 +84,15 @@ class Task:
             raise ValueError(f"task must be one of {TASKS}, got {self.kind!r}")
 
 
+@dataclass(frozen=True)
+class RobotState:
+    """What the robot keeps between trials: the joints' friction it identified in its installation's
+    identification run (robot/friction_id.py), fed forward by its controller. Empty: none identified."""
+
+    coulomb: tuple[float, ...] = ()   # Coulomb friction per joint [N m]
+    viscous: tuple[float, ...] = ()   # viscous friction off the modelled damping per joint [N m s/rad]
+
+
 _PERCEPTION_KEYS = tuple(f.name for f in dataclasses.fields(PerceptionBelief))
 assert set(_PERCEPTION_KEYS) <= {f.name for f in dataclasses.fields(PerceptionConfig)}
 

@@ -132,6 +132,8 @@ class RobotConfig:
     friction_adaptation: float = _spec(5.0, lo=0.0, hi=100.0,
                                        doc="rate [1/s] at which the controller identifies the joints' Coulomb "
                                            "friction from its own PD torque and feeds it forward; 0: off")
+    friction_identification: bool = _spec(True, doc="identify the joints' friction once per installation in a "
+                                                    "slow identification run and feed it forward (robot/friction_id.py)")
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from wam_tt import ballistics, belief
+from wam_tt import ballistics, belief, installation
 from wam_tt.config import Config, ConfigError, arm_joints
 from wam_tt.package_data import DATA_DIR, PACKAGE_DIR
 from wam_tt.strategy import demonstration
@@ -213,7 +213,8 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         cfg = primitive.apply(cfg)
     try:
         brain = Brain(belief.of(cfg), demo, belief.task_of(cfg, scenario),
-                      strike_weights=primitive.weights if primitive is not None else None)
+                      strike_weights=primitive.weights if primitive is not None else None,
+                      state=installation.robot_state(cfg))
     except PrimitiveError as exc:
         raise ConfigError(f"strike primitive: {exc}") from None
     if scenario == "hanging":

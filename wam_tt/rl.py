@@ -27,7 +27,7 @@ from dm_control import composer, mjcf
 from dm_control.composer.observation import observable
 from dm_env import specs
 
-from wam_tt import belief
+from wam_tt import belief, installation
 from wam_tt.config import Config
 from wam_tt.episode import camera_rng, hanging_ball, initial_ball, scenario_config, scene_for
 from wam_tt.perception import Tracker
@@ -90,6 +90,9 @@ class TableTennisTask(composer.Task):
         self._n_steps = round(cfg.trial.duration * cfg.robot.control_rate)
         self._camera_period = 1.0 / cfg.perception.rate
         self._rest = np.array(cfg.robot.rest_posture, dtype=np.float64)
+        #: the robot's state between trials (its installation's identified joint friction), as episode.run_trial
+        #: gives it to the Brain: an agent that controls the arm as the brain does feeds it forward
+        self.robot_state = installation.robot_state(cfg)
 
         model = self.scene.model
         acts = self.scene.arm_actuators

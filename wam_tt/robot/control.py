@@ -12,6 +12,10 @@ estimates each joint's Coulomb friction f̂ (kept >= 0: friction only resists), 
 feed-forward f̂ tanh(q̇_d / v_s) (the desired velocity's sign, smooth: no chatter where the joint is to rest).
 This is the classic adaptive Coulomb compensation with the sign of the desired velocity as its regressor; in
 steady sliding f̂ approaches the true friction as exp(-friction_rate t).
+
+The friction identified once per installation (robot/friction_id.py, the robot's state between trials) is given
+as `friction` (the Coulomb f̂ the feed-forward starts from, and keeps with `friction_rate` 0) and `viscous` (the
+viscous friction off the modelled damping, fed forward as viscous q̇_d).
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ FRICTION_ADAPT_SPEED = 0.2
 
 class InverseDynamicsController:
     def __init__(self, model: RobotModel, kp: np.ndarray, kd: np.ndarray, friction_rate: float = 0.0,
-                 dt: float | None = None):
+                 dt: float | None = None, friction: np.ndarray | None = None,
+                 viscous: np.ndarray | None = None):
         n = model.nq
         self.model = model
         self.kp = np.asarray(kp, dtype=float)
@@ -42,8 +47,13 @@ class InverseDynamicsController:
         if friction_rate > 0 and (dt is None or dt <= 0):
             raise ValueError("friction identification needs the control period dt > 0")
         self.friction_rate, self.dt = friction_rate, dt
-        #: the identified Coulomb friction per joint [N m] (stays zero with friction_rate 0)
-        self.friction = np.zeros(n)
+        #: the Coulomb friction fed forward per joint [N m]: the given one (or zero), adapted with friction_rate > 0
+        self.friction = np.zeros(n) if friction is None else np.array(friction, dtype=float)
+        self.viscous = None if viscous is None else np.array(viscous, dtype=float)
+        for name, values in (("friction", self.friction), ("viscous", self.viscous)):
+            if values is not None and values.shape != (n,):
+                raise ValueError(f"{name} needs {n} values, one per joint; got {values.shape}")
+        self._friction_feed_forward = friction_rate > 0 or bool(self.friction.any())
         self.steps = 0
         self.saturated_steps = 0
 
@@ -51,13 +61,16 @@ class InverseDynamicsController:
                qdd_des: np.ndarray) -> np.ndarray:
         position_feedback, velocity_feedback = self.kp * (q_des - q), self.kd * (qd_des - qd)
         tau = self.model.inverse_dynamics(q, qd, qdd_des) + position_feedback + velocity_feedback
-        if self.friction_rate > 0:
-            feedback = position_feedback + velocity_feedback
+        if self._friction_feed_forward:
             direction = np.tanh(np.asarray(qd_des, dtype=float) / FRICTION_SIGN_SPEED)
             tau = tau + self.friction * direction
-            sliding = np.abs(qd_des) > FRICTION_ADAPT_SPEED
-            self.friction = np.maximum(self.friction + self.friction_rate * self.dt * feedback * direction * sliding,
-                                       0.0)
+            if self.friction_rate > 0:
+                feedback = position_feedback + velocity_feedback
+                sliding = np.abs(qd_des) > FRICTION_ADAPT_SPEED
+                self.friction = np.maximum(
+                    self.friction + self.friction_rate * self.dt * feedback * direction * sliding, 0.0)
+        if self.viscous is not None:
+            tau = tau + self.viscous * qd_des
         self.steps += 1
         if (np.abs(tau) > self.model.torque_limits).any():
             self.saturated_steps += 1

@@ -15,7 +15,7 @@ import numpy as np
 
 from wam_tt import ballistics
 from wam_tt.camera_model import Frame
-from wam_tt.belief import Belief, Task
+from wam_tt.belief import Belief, RobotState, Task
 from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.ik import RacketIK
@@ -56,8 +56,10 @@ class BrainLog:
 
 class Brain:
     def __init__(self, belief: Belief, demo: Demonstration, task: Task = Task(),
-                 strike_weights: np.ndarray | None = None):
-        self.belief, self.task = belief, task
+                 strike_weights: np.ndarray | None = None, state: RobotState = RobotState()):
+        """`state`: what the robot keeps between trials (its identified joint friction), an input like the
+        belief and the task."""
+        self.belief, self.task, self.state = belief, task, state
         self.robot = robot_model(belief.robot, belief.racket)
         self.rest = np.array(belief.robot.rest_posture)
         self.tracker = Tracker(belief)
@@ -72,7 +74,8 @@ class Brain:
                                      strike_weights=strike_weights)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd),
-                                                    friction_rate=belief.robot.friction_adaptation, dt=dt)
+                                                    friction_rate=belief.robot.friction_adaptation, dt=dt,
+                                                    friction=state.coulomb or None, viscous=state.viscous or None)
         # the joint velocities the brain makes itself, from encoders that give angles only (one tick a period)
         self.joint_velocity = JointVelocityEstimator(self.robot.nq, dt)
         self.plan: HittingPlan | None = None
