@@ -15,6 +15,12 @@ cancels in the half-difference, which is f + db v; two speeds separate f from db
 to break free after each reversal: a wrist joint with its soft PD (Kp 2.5 N m/rad) sticks until its error reaches
 f / Kp (0.12 rad for 0.3 N m) and then settles.
 
+The run is made twice. In the first the joints stick at each reversal and break free with a jolt that rings
+for a second in the stiff but lightly damped shoulder (J1: Kp 200, Kd 7, damping ratio ~0.2), so its fast
+sweeps still carry that transient in their band (measured: 0.2 N m on J1, a viscous error of -0.4 N m s/rad).
+The second run feeds the first one's estimate forward, as the brain will in play: the joints hardly stick, the
+PD measures only what is left, and that residual is added to the first estimate.
+
 The friction found is what the controller must command (a motor of a torque constant off by k gives 1/k of it
 back in the half-difference): control.py feeds it forward as f tanh(qd_des / v_s) + db qd_des.
 """
@@ -39,6 +45,8 @@ DEFAULT_SPEEDS = (0.3, 0.6)
 RAMP_TIME = 0.2
 #: the time [s] of the moves from the rest posture to the sweeps' start and back (a quintic)
 TRANSFER_TIME = 1.0
+#: the runs: the first from nothing, each later one with the estimate so far fed forward (see above)
+PASSES = 2
 
 
 @dataclass(frozen=True)
@@ -57,7 +65,7 @@ def _quintic(t: float, duration: float) -> tuple[float, float, float]:
 
 
 class FrictionIdentification:
-    """The identification run as a stepping controller: `torque(t, q, qd)` every control tick from t = 0 (the
+    """The identification runs as a stepping controller: `torque(t, q, qd)` every control tick from t = 0 (the
     arm at rest in `rest`) until `duration`, then `estimate()`."""
 
     def __init__(self, model: RobotModel, kp: np.ndarray, kd: np.ndarray, rest: np.ndarray, dt: float,
@@ -67,7 +75,7 @@ class FrictionIdentification:
         sweep_time = [2 * amplitude / v + RAMP_TIME for v in speeds]   # the ramps take v RAMP_TIME / 2 each
         if min(2 * amplitude / v for v in speeds) <= RAMP_TIME:
             raise ValueError(f"friction identification: amplitude {amplitude} too short for speeds {speeds}")
-        self.controller = InverseDynamicsController(model, kp, kd)
+        self.model = model
         self.kp, self.kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
         self.rest, self.dt, self.amplitude, self.speeds = np.asarray(rest, dtype=float), dt, amplitude, speeds
         self.velocity = JointVelocityEstimator(model.nq, dt)
@@ -77,14 +85,23 @@ class FrictionIdentification:
             for direction in (1.0, -1.0):
                 self._sweeps.append((start, v, direction, duration))
                 start += duration
-        self.duration = start + TRANSFER_TIME
+        self.pass_duration = start + TRANSFER_TIME
+        self.duration = PASSES * self.pass_duration
+        self._pass = 0
+        self._fed_forward = FrictionEstimate(coulomb=np.zeros(model.nq), viscous=np.zeros(model.nq))
+        self._start_pass()
+
+    def _start_pass(self) -> None:
+        f = self._fed_forward
+        self.controller = InverseDynamicsController(self.model, self.kp, self.kd, friction=f.coulomb,
+                                                    viscous=f.viscous)
         # the PD torque summed over each sweep's central band, and the number of ticks in it
-        self._sums = np.zeros((len(self._sweeps), model.nq))
+        self._sums = np.zeros((len(self._sweeps), self.model.nq))
         self._counts = np.zeros(len(self._sweeps))
 
     def desired(self, t: float) -> tuple[float, float, float, int | None]:
-        """The common offset from rest of every joint (rad), its velocity and acceleration at `t`, and the
-        index of the sweep whose constant-velocity central band `t` is in (else None)."""
+        """The common offset from rest of every joint (rad), its velocity and acceleration at `t` (from the
+        start of a run), and the index of the sweep whose constant-velocity central band `t` is in (else None)."""
         a = self.amplitude
         first = self._sweeps[0][0]
         if t < first:
@@ -121,7 +138,11 @@ class FrictionIdentification:
         velocities estimated as the Brain does)."""
         if qd is None:
             qd = self.velocity.update(q)
-        offset, vel, acc, band = self.desired(t)
+        run = min(int(t // self.pass_duration), PASSES - 1)
+        if run > self._pass:   # a run ends at rest: the next one starts from what it found
+            self._fed_forward, self._pass = self._estimate(), run
+            self._start_pass()
+        offset, vel, acc, band = self.desired(t - run * self.pass_duration)
         n = len(self.rest)
         q_des, qd_des, qdd_des = self.rest + offset, np.full(n, vel), np.full(n, acc)
         if band is not None:
@@ -130,7 +151,13 @@ class FrictionIdentification:
         return self.controller.torque(q, qd, q_des, qd_des, qdd_des)
 
     def estimate(self) -> FrictionEstimate:
-        """The friction from the run's PD torques (call after `duration`)."""
+        """The friction from the runs' PD torques (call after `duration`)."""
+        if self._pass < PASSES - 1:
+            raise RuntimeError("friction identification: the runs are not complete")
+        return self._estimate()
+
+    def _estimate(self) -> FrictionEstimate:
+        """The friction fed forward in this run plus what the PD paid for beyond it."""
         if (self._counts == 0).any():
             raise RuntimeError("friction identification: the run is not complete")
         mean = self._sums / self._counts[:, None]
@@ -138,4 +165,6 @@ class FrictionIdentification:
         half_difference = 0.5 * (mean[0::2] - mean[1::2])
         (slow, fast), (v1, v2) = half_difference, self.speeds
         viscous = (fast - slow) / (v2 - v1)
-        return FrictionEstimate(coulomb=np.maximum(slow - viscous * v1, 0.0), viscous=viscous)
+        f = self._fed_forward
+        return FrictionEstimate(coulomb=np.maximum(f.coulomb + slow - viscous * v1, 0.0),
+                                viscous=f.viscous + viscous)
