@@ -1,9 +1,11 @@
 """The rule of honesty at run time: the brain's torques are a function of what it is given (the time, its
-encoder readings, the camera frames as delivered) and of its own side of the configuration alone.
+encoder readings, the camera frames as delivered, the state it keeps between trials: the friction its
+installation's identification run found) and of its own side of the configuration alone.
 
-A trial's brain inputs are recorded, then replayed into a fresh Brain built from a configuration whose world side
-(the simulator's solver, the cameras' faults and delays, the ball gun, the hanging ball's string, and the whole
-`realism` section from which the world draws its truth) is scrambled: the torques must be the same, bit for bit.
+A trial's brain inputs are recorded, then replayed into a fresh Brain, given the same state, built from a
+configuration whose world side (the simulator's solver, the cameras' faults and delays, the ball gun, the hanging
+ball's string, and the whole `realism` section from which the world draws its truth) is scrambled: the torques
+must be the same, bit for bit.
 """
 
 from __future__ import annotations
@@ -56,10 +58,15 @@ def _overrides(values: dict) -> list[str]:
     return [config_mod.override(key, value) for key, value in values.items()]
 
 
-def _record(monkeypatch, cfg, scenario: str, seed: int) -> list[tuple]:
-    """Every brain tick of one trial: its inputs (copied as given) and the torque it answered."""
-    calls = []
-    tick = Brain.tick
+def _record(monkeypatch, cfg, scenario: str, seed: int) -> tuple[belief.RobotState, list[tuple]]:
+    """The state the trial's brain was given, and every brain tick: its inputs (copied as given) and the torque
+    it answered."""
+    calls, states = [], []
+    tick, init = Brain.tick, Brain.__init__
+
+    def recording_init(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        states.append(self.state)
 
     def recording_tick(self, t, q, qd, frames, keep_log=False):
         frames = list(frames)
@@ -69,15 +76,18 @@ def _record(monkeypatch, cfg, scenario: str, seed: int) -> list[tuple]:
         return tau
 
     monkeypatch.setattr(Brain, "tick", recording_tick)
+    monkeypatch.setattr(Brain, "__init__", recording_init)
     episode.run_trial(cfg, scenario, seed)
     monkeypatch.undo()
-    return calls
+    (state,) = states
+    return state, calls
 
 
-def _replay(cfg, scenario: str, calls: list[tuple]) -> np.ndarray:
+def _replay(cfg, scenario: str, recorded: tuple[belief.RobotState, list[tuple]]) -> np.ndarray:
+    state, calls = recorded
     cfg = episode.scenario_config(cfg, scenario)
     brain = Brain(belief.of(cfg), episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model),
-                  belief.task_of(cfg, scenario))
+                  belief.task_of(cfg, scenario), state=state)
     return np.array([brain.tick(t, q.copy(), None if qd is None else qd.copy(), copy.deepcopy(frames))
                      for t, q, qd, frames, _ in calls])
 
@@ -94,27 +104,35 @@ def recorded(request):
 
 @pytest.mark.parametrize("scenario", ["launcher", "hanging"])
 def test_the_brain_replayed_from_its_inputs_gives_the_same_torques(recorded, scenario):
-    calls = recorded[scenario]
+    state, calls = recorded[scenario]
     assert len(calls) > 500 and any(frames for *_, frames, _ in calls)   # a whole trial, with camera frames
+    assert len(state.coulomb) == 7 and max(state.coulomb) > 0.5   # the realistic arm's identified friction
     torques = np.array([tau for *_, tau in calls])
-    np.testing.assert_array_equal(_replay(config_mod.load(), scenario, calls), torques)
+    np.testing.assert_array_equal(_replay(config_mod.load(), scenario, recorded[scenario]), torques)
 
 
 @pytest.mark.parametrize("scenario", ["launcher", "hanging"])
 def test_a_scrambled_world_side_changes_no_torque(recorded, scenario):
-    calls = recorded[scenario]
+    _, calls = recorded[scenario]
     torques = np.array([tau for *_, tau in calls])
     scrambled = config_mod.load(overrides=_overrides(WORLD_ONLY))
     assert scrambled != config_mod.load()
-    np.testing.assert_array_equal(_replay(scrambled, scenario, calls), torques)
+    np.testing.assert_array_equal(_replay(scrambled, scenario, recorded[scenario]), torques)
 
 
 def test_the_replay_can_tell_a_changed_belief(recorded):
     """The control: a change the brain does believe (its ball model's table) changes its torques."""
-    calls = recorded["launcher"]
+    _, calls = recorded["launcher"]
     torques = np.array([tau for *_, tau in calls])
     believed = config_mod.load(overrides=_overrides({"table.friction": 0.35}))
-    assert not np.array_equal(_replay(believed, "launcher", calls), torques)
+    assert not np.array_equal(_replay(believed, "launcher", recorded["launcher"]), torques)
+
+
+def test_the_replay_can_tell_a_changed_state(recorded):
+    """The control of the state input: the same inputs with no identified friction give other torques."""
+    _, calls = recorded["launcher"]
+    torques = np.array([tau for *_, tau in calls])
+    assert not np.array_equal(_replay(config_mod.load(), "launcher", (belief.RobotState(), calls)), torques)
 
 
 def test_the_scrambled_keys_are_all_real_keys():
