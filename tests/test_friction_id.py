@@ -1,6 +1,7 @@
 """The friction identification run (robot/friction_id.py, installation.py): the brain's own slow sweeps, in a world
 whose arm is drawn, find the friction MuJoCo's joints really have; it finds none in the world the brain believes;
-the state it leaves is one per installation and the same on every worker."""
+the state it leaves is one per installation and the same on every worker (that the Brain acts on it:
+tests/test_honesty_dynamic.py)."""
 
 from __future__ import annotations
 
@@ -67,16 +68,13 @@ def test_a_trial_after_identification_is_the_same_on_one_and_two_workers(tmp_pat
     from wam_tt.cli import app
 
     rows = {}
-    for name, extra in (("w1", ["--workers", "1"]), ("w2", ["--workers", "2"]),
-                        ("off", ["--workers", "1", "--set", "robot.friction_identification=false"])):
+    for name, extra in (("w1", ["--workers", "1"]), ("w2", ["--workers", "2"])):
         out = tmp_path / name
         result = CliRunner().invoke(app, ["eval", "--trials", "2", "--seed", "4", "--out", str(out),
-                                          "--set", "realism.installation=5", *extra])
+                                          "--set", "realism.installation=3", *extra])
         assert result.exit_code == 0, result.output
         rows[name] = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
         for row in rows[name]:
             row.pop("wall_s")
     assert rows["w1"] == rows["w2"]
     assert all(row["hit"] for row in rows["w1"])
-    # the identified state does reach the brain: without it the same trials strike differently
-    assert [r["racket_velocity_error"] for r in rows["w1"]] != [r["racket_velocity_error"] for r in rows["off"]]

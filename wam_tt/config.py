@@ -128,8 +128,10 @@ class RobotConfig:
     kd: tuple[float, ...] = _spec((7.0, 15.0, 5.0, 2.5, 0.3, 0.3, 0.05), lo=0.0, doc="PD damping [N m s/rad]")
     control_rate: float = _spec(500.0, lo=1.0, hi=10000.0, doc="joint control rate [Hz]")
     # measured (20 launcher trials with the realistic joint friction): landing error 0.124, 0.030, 0.077, 0.137 m
-    # at 2, 5, 10, 20 1/s, 0.466 m without
-    friction_adaptation: float = _spec(5.0, lo=0.0, hi=100.0,
+    # at 2, 5, 10, 20 1/s, 0.466 m without. Off by default since the friction is identified per installation
+    # (friction_identification): in the realistic world, first 300 real serves returned 76.0 % identified, 69.3 %
+    # identified and adapted at 5 1/s; 200 launcher balls landed 0.097 and 0.098 m (median) off the target
+    friction_adaptation: float = _spec(0.0, lo=0.0, hi=100.0,
                                        doc="rate [1/s] at which the controller identifies the joints' Coulomb "
                                            "friction from its own PD torque and feeds it forward; 0: off")
     friction_identification: bool = _spec(True, doc="identify the joints' friction once per installation in a "

@@ -9,7 +9,6 @@ stays a pure function of (config, seed) on any number of workers and a batch pay
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import numpy as np
@@ -63,8 +62,3 @@ def _identified(cfg: Config) -> belief.RobotState:
     estimate = run.estimate()
     return belief.RobotState(coulomb=tuple(float(f) for f in estimate.coulomb),
                              viscous=tuple(float(b) for b in estimate.viscous))
-
-
-def describe(state: belief.RobotState) -> dict:
-    """The state as JSON-able data."""
-    return dataclasses.asdict(state)
