@@ -85,7 +85,7 @@ def reference_rate(out: Path, row: Row, trials: int) -> float | None:
     path = directory(out, next(r for r in rows() if r.name == row.reference)) / evaluation.TRIALS_FILE
     if not path.exists():
         return None
-    records = [json.loads(line) for line in path.read_text().splitlines()[1:] if line.strip()]
+    records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     same = [r for r in records if r["index"] < trials]
     return sum(bool(r["returned"]) for r in same) / len(same) if len(same) == trials else None
 

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -539,3 +540,17 @@ def test_an_rrd_directory_that_is_a_file_is_one_line(app, tmp_path):
     result = run_eval(app, "--trials", "1", "--workers", "1", "--out", str(out), "--rrd-first", "1", *SHORT)
     assert result.exit_code == 2 and len(result.output.strip().splitlines()) == 1, result.output
     assert sorted(p.name for p in out.iterdir() if p.name != LOCK_FILE) == [evaluation.RRD_DIR]   # nothing written
+
+
+def test_the_run_names_its_installation_and_what_the_robot_identified_of_it(tmp_path):
+    """installation.json: the world's drawn arm (its Coulomb friction) and the robot's own identification of it,
+    which must find it (J1-J4 within 15 %: tests/test_friction_id.py has the procedure's bounds)."""
+    spec = evaluation.make_spec("launcher", 1, 0)
+    evaluation.evaluate(spec, tmp_path, evaluation.LocalBackend(1))
+    record = json.loads((tmp_path / evaluation.INSTALLATION_FILE).read_text())
+    drawn = np.array(record["truth"]["arm"]["coulomb_nm"])
+    identified = np.array(record["robot_state"]["coulomb"])
+    assert drawn[:4].min() >= 0.5 and np.allclose(identified[:4], drawn[:4], rtol=0.15)
+    assert len(record["truth"]["cameras"]["cameras"]) == 4
+    trial = json.loads((tmp_path / evaluation.TRIALS_FILE).read_text().splitlines()[0])
+    assert 0.12 <= trial["truth"]["drag_k"] <= 0.14 and "miss_rates" in trial["truth"]

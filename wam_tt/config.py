@@ -491,6 +491,12 @@ def _check_realism(cfg: Config) -> None:
         value = getattr(r, f.name)
         if get_type_hints(RealismConfig)[f.name] == tuple[float, float] and value[0] > value[1]:
             raise ConfigError(f"realism.{f.name}: the range {list(value)} runs backwards (lower bound first)")
+    # a Gilbert-Elliott chain that leaves its bad state after 1/L frames on average is bad at most L / (1 + L) of
+    # the time
+    most = r.miss_burst[0] / (1.0 + r.miss_burst[0])
+    if r.miss_rate[1] > most:
+        raise ConfigError(f"realism.miss_rate: a mean rate of {r.miss_rate[1]:g} cannot come in bursts as short as "
+                          f"{r.miss_burst[0]:g} frames (realism.miss_burst); at most {most:.3g}")
     n = len(arm_joints(cfg.robot.model))
     if len(r.encoder_resolution) != n:
         raise ConfigError(f"realism.encoder_resolution: one value per joint of the {cfg.robot.model} arm "

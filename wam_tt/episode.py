@@ -296,7 +296,9 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
                # None where no ball comes in (the hanging ball)
                "long_ball": is_long_ball(trial_truth.world_config(cfg), ball) if scenario != "hanging" else None,
                # why no robot could play this ball (moving away, from behind), or None
-               "unplayable": unplayable(ball, cfg) if scenario != "hanging" else None})
+               "unplayable": unplayable(ball, cfg) if scenario != "hanging" else None,
+               # what the realistic world drew for this trial (None in the ideal world; docs/realism.md)
+               "truth": trial_truth.per_trial()})
     episode = None
     if keep_episode:
         log = brain.log

@@ -33,15 +33,18 @@ from typing import Any
 import numpy as np
 
 from wam_tt import config as config_mod
-from wam_tt import episode
+from wam_tt import episode, installation
 from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import DirectoryBusy, DirectoryLock, atomic_write
 from wam_tt.strategy.strike_primitive import StrikePrimitive
+from wam_tt.world import truth as world_truth
 from wam_tt.world.judge import OUTCOMES
 from wam_tt.world.launcher import BallState, BallStateError, load_ball_states
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 TRIALS_FILE, SUMMARY_FILE, CONFIG_FILE = "trials.jsonl", "summary.json", "config.toml"
+#: the robot installation a run played in: the world's drawn truth of it and what the robot identified of itself
+INSTALLATION_FILE = "installation.json"
 RRD_DIR = "rrd"
 SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 LANDING_FILE, OUTCOMES_FILE = "landing.png", "outcomes.png"
@@ -455,6 +458,13 @@ def config_text(spec: RunSpec) -> str:
             + head + "\n" + config_mod.to_toml(spec.cfg))
 
 
+def installation_record(cfg: Config) -> dict:
+    """The installation of a run's trials: the truth the world drew for it (cameras, arm; the per-trial draws are
+    in each trial's record) and the robot's state (the friction it identified)."""
+    return {"truth": world_truth.draw(cfg, 0).per_installation(),
+            "robot_state": dataclasses.asdict(installation.robot_state(cfg))}
+
+
 def read_config_file(path: Path) -> tuple[dict, Config]:
     """(header, config) of a saved config.toml."""
     try:
@@ -714,6 +724,7 @@ def _evaluate(spec: RunSpec, out: Path, backend: LocalBackend | RayBackend, resu
             if rrd_first > 0 or rrd_failures:
                 (out / RRD_DIR).mkdir(exist_ok=True)
             atomic_write(out / CONFIG_FILE, config_text(spec))
+            atomic_write(out / INSTALLATION_FILE, json.dumps(installation_record(spec.cfg), indent=2) + "\n")
             log = TrialLog(out / TRIALS_FILE, valid)
         except OSError as exc:
             raise EvalError(f"cannot write to '{out}': {exc.strerror}") from None

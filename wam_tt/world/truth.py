@@ -20,6 +20,10 @@ if TYPE_CHECKING:
     from wam_tt.config import Config
 
 
+#: the camera faults drawn per trial (the rest of camera_truth is the installation's)
+_CAMERA_TRIAL_KEYS = ("miss_rates", "miss_bursts", "false_blob")
+
+
 @dataclass(frozen=True)
 class Truth:
     """One trial's truth, by group; None where the world is as configured."""
@@ -32,6 +36,23 @@ class Truth:
         """`cfg` with the true physics of ball, table and racket: what the world's judge and analytic checks
         use (is a ball long, where does it land)."""
         return cfg if self.physics is None else self.physics.config(cfg)
+
+    def per_trial(self) -> dict | None:
+        """The values drawn for this trial alone (the physics, the cameras' misses and false blob), JSON-able;
+        None in the ideal world. What belongs to the installation is `per_installation`."""
+        out = {}
+        if self.physics is not None:
+            out.update(self.physics.describe())
+        if self.cameras is not None:
+            cams = self.cameras.describe()
+            out.update({key: cams[key] for key in _CAMERA_TRIAL_KEYS})
+        return out or None
+
+    def per_installation(self) -> dict:
+        """The values drawn for the robot's installation (the same in every trial of a configuration)."""
+        cams = self.cameras.describe() if self.cameras is not None else None
+        return {"cameras": None if cams is None else {k: v for k, v in cams.items() if k not in _CAMERA_TRIAL_KEYS},
+                "arm": None if self.arm is None else self.arm.describe()}
 
     def describe(self) -> dict:
         """The drawn values as plain JSON-able data (saved with a run, shown by `wam-tt trial --json`)."""
