@@ -52,6 +52,7 @@ class PerceptionBelief:
     bounce_velocity_noise: float
     bounce_spin_noise: float
     spin_prior: float
+    learn_bounce: bool
     gate: float
     init_points: int
     reinit_gap: float

@@ -252,6 +252,8 @@ class PerceptionConfig:
     bounce_velocity_noise: float = _spec(0.15, lo=0.0, doc="filter: velocity std added at a table bounce [m/s]")
     bounce_spin_noise: float = _spec(15.0, lo=0.0, doc="filter: spin std added at a table bounce [rad/s]")
     spin_prior: float = _spec(30.0, lo=0.0, doc="filter: initial spin std per axis [rad/s]; 0 ignores spin")
+    learn_bounce: bool = _spec(True, doc="filter: estimate the table's friction from each tracked table bounce "
+                                         "and predict the later bounces of the trial with it")
     gate: float = _spec(16.3, lo=0.0, lo_open=True,
                         doc="filter: Mahalanobis^2 gate on the 3D innovation (chi2, 3 dof, 99.9 %)")
     init_points: int = _spec(5, lo=3, hi=100, doc="filter: points fitted to start a track")

@@ -24,6 +24,7 @@ the products by H = [I 0] written as the row/column picks they are (`_kalman_upd
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -40,6 +41,15 @@ if TYPE_CHECKING:
 _H = np.hstack([np.eye(3), np.zeros((3, 6))])
 _I9 = np.eye(9)
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md); a little slack for the model
+
+# Learning the table's friction from a tracked bounce (BounceLearner). A ball's friction on a table top is 0.1-0.3
+# (reference ball.md): the believed value is good to about ±0.1, and an estimate outside 0.03-0.6 is not a table.
+_FRICTION_BELIEF_STD = 0.1
+_FRICTION_RANGE = (0.03, 0.6)
+_FRICTION_STEP = 0.01        # finite-difference step of the sensitivity to μ
+_LEARN_WINDOW = 0.10         # s of fused points after the bounce that the fit uses
+_LEARN_MIN_POINTS = 10       # fewer fused points than this in the window: no estimate
+_LEARN_MAX_STD = 0.05        # the fit's μ std must be below this (a rolling bounce has none: infinite std)
 
 
 @dataclass(frozen=True)
@@ -100,6 +110,92 @@ def _kalman_update(kf: KalmanFilter, z: np.ndarray, r: np.ndarray, s: np.ndarray
     kf.P_post = kf.P.copy()
     kf._log_likelihood = kf._likelihood = kf._mahalanobis = None
 
+@dataclass(frozen=True)
+class BounceEstimate:
+    """What one tracked table bounce told of the table's friction: the fit, its std, and the belief after it."""
+
+    time: float           # capture time of the last point before the bounce [s]
+    friction: float       # the fit alone (clipped to the plausible range)
+    friction_std: float   # its std, the bounce model's error included (the fit's alone is inf when the ball rolled)
+    accepted: bool        # identifiable, so blended into the belief
+    belief: float         # the friction the filter predicts with afterwards
+    belief_std: float
+
+
+class _BounceWatch:
+    """A table bounce the filter's own estimate went through: the state before it and the points fused after it."""
+
+    __slots__ = ("p", "points", "t", "x")
+
+    def __init__(self, t: float, x: np.ndarray, p: np.ndarray):
+        self.t, self.x, self.p = t, x, p
+        self.points: list[Point3] = []
+
+
+def _predicted_positions(x: np.ndarray, t0: float, times: list[float], model: ballistics.BallModel) -> np.ndarray:
+    """Positions at `times` of the ball that has state x (p, v, ω) at t0, frame to frame as the filter predicts."""
+    s = x.tolist()
+    out = np.empty((len(times), 3))
+    t = t0
+    for i, ti in enumerate(times):
+        dt = ti - t
+        s, _ = ballistics._propagate_floats(s[:3], s[3:6], s[6:], dt, model, dt=min(max(dt, 1e-6), 0.02))
+        out[i] = s[:3]
+        t = ti
+    return out
+
+
+def fit_friction(watch: _BounceWatch, model: ballistics.BallModel) -> tuple[float, float]:
+    """The table friction μ that best explains the points fused after a bounce, from the state before it.
+
+    Gauss-Newton on μ alone (the restitution's error costs nothing measurable, issue 12): the points' residuals
+    against the model's flight from the pre-bounce state, weighted by the points' covariance plus the pre-bounce
+    state's (its covariance carried to every point: the residuals are correlated through it). The sensitivity to μ
+    is taken one-sided both ways and the smaller kept: a ball that rolls off the table at μ̂ or just above it has
+    none on that side, so its std is then large (infinite if it rolls both ways) and the estimate refused.
+    Returns (μ̂ clipped to the plausible range, its std from the points alone).
+    """
+    times = [q.time for q in watch.points]
+    z = np.concatenate([q.position for q in watch.points])
+    n = len(times)
+    r_meas = np.zeros((3 * n, 3 * n))
+    for i, q in enumerate(watch.points):
+        r_meas[3 * i:3 * i + 3, 3 * i:3 * i + 3] = q.covariance
+    base = _predicted_positions(watch.x, watch.t, times, model).ravel()
+    eps = np.array([1e-5] * 6 + [1e-3] * 3)
+    jx = np.empty((3 * n, 9))
+    for i in range(9):
+        xp = watch.x.copy()
+        xp[i] += eps[i]
+        jx[:, i] = (_predicted_positions(xp, watch.t, times, model).ravel() - base) / eps[i]
+    c_inv = np.linalg.inv(r_meas + jx @ watch.p @ jx.T)
+    mu = model.table_friction
+    info = 0.0
+    for _ in range(4):
+        m = dataclasses.replace(model, table_friction=mu)
+        pred = _predicted_positions(watch.x, watch.t, times, m).ravel()
+        up = (_predicted_positions(watch.x, watch.t, times,
+                                   dataclasses.replace(m, table_friction=mu + _FRICTION_STEP)).ravel() - pred)
+        down = (pred - _predicted_positions(watch.x, watch.t, times,
+                                            dataclasses.replace(m, table_friction=max(mu - _FRICTION_STEP, 1e-6))
+                                            ).ravel())
+        j = (up if up @ c_inv @ up < down @ c_inv @ down else down) / _FRICTION_STEP
+        info = float(j @ c_inv @ j)
+        if info <= 0.0:
+            return mu, math.inf
+        step = float(j @ c_inv @ (z - pred)) / info
+        mu = float(np.clip(mu + step, *_FRICTION_RANGE))
+        if abs(step) < 1e-4:
+            break
+    return mu, math.sqrt(1.0 / info)
+
+
+def friction_model_error(watch: _BounceWatch, model: ballistics.BallModel, velocity_error: float) -> float:
+    """The std of μ that the bounce model's own tangential velocity error [m/s] leaves in any fit: a sliding ball's
+    tangential change is μ (1 + e) |v_z| (ballistics.table_bounce)."""
+    vz = abs(float(watch.x[5]))
+    return velocity_error / ((1.0 + model.table_cor) * max(vz, 0.1))
+
 
 class BallFilter:
     """The robot's estimate of the ball, fed with triangulated points in capture-time order.
@@ -121,6 +217,12 @@ class BallFilter:
         self.n_updates = self.n_gated = self.n_inits = 0
         self._q_cache: dict[float, np.ndarray] = {}
         self._q_last: tuple[float, np.ndarray | None] = (math.nan, None)  # the last dt asked (almost always 1/rate)
+        # the table's friction as the filter knows it: the belief, then what the bounces it tracked told of it
+        # (kept across tracks: it is the same table all trial)
+        self.friction_std = _FRICTION_BELIEF_STD
+        self.bounce_estimates: list[BounceEstimate] = []
+        self._watch: _BounceWatch | None = None
+        self._refiltering = False
 
     # ------------------------------------------------------------------------------------------- state
 
@@ -153,6 +255,7 @@ class BallFilter:
         self._buffer.clear()
         self._rejects.clear()
         self._last_racket_side = None
+        self._watch = None
 
     # ------------------------------------------------------------------------------------------- predict
 
@@ -254,6 +357,8 @@ class BallFilter:
         x = self.kf.x[:, 0]
         x_new, bounced = self._propagate(x, dt)
         if bounced:
+            if self.cfg.learn_bounce and self._watch is None and not self._refiltering:
+                self._watch = _BounceWatch(self.time, x.copy(), self.kf.P.copy())
             phi = self._numeric_jacobian(x, dt)
         else:
             phi = self._flight_jacobian(x, dt)
@@ -297,7 +402,42 @@ class BallFilter:
         self._rejects.clear()
         _kalman_update(self.kf, point.position, point.covariance, s, s_inv)
         self.n_updates += 1
+        if self._watch is not None:
+            self._watch.points.append(point)
+            if t - self._watch.t >= _LEARN_WINDOW:
+                self._learn_bounce()
         return True
+
+    def _learn_bounce(self) -> None:
+        """Fit the table's friction to the bounce just watched and, where it identifies μ, blend the fit into the
+        filter's belief by their variances; the filter's model (its predictions, later bounces) then uses it."""
+        watch, self._watch = self._watch, None
+        if len(watch.points) < _LEARN_MIN_POINTS:
+            return
+        mu, fit_std = fit_friction(watch, self.model)
+        accepted = fit_std < _LEARN_MAX_STD
+        # blended by its whole uncertainty: the points' and the bounce model's own error
+        std = math.hypot(fit_std, friction_model_error(watch, self.model, self.cfg.bounce_velocity_noise))
+        belief, belief_std = self.model.table_friction, self.friction_std
+        if accepted:
+            w = belief_std**2 / (belief_std**2 + std**2)
+            belief = belief + w * (mu - belief)
+            belief_std = math.sqrt(belief_std**2 * std**2 / (belief_std**2 + std**2))
+            self.model = dataclasses.replace(self.model, table_friction=belief)
+            self.friction_std = belief_std
+            self._refilter(watch)
+        self.bounce_estimates.append(BounceEstimate(watch.t, mu, std, accepted, belief, belief_std))
+
+    def _refilter(self, watch: _BounceWatch) -> None:
+        """Fuse the watched points again from the state before the bounce, through the bounce as the learned
+        table makes it: the velocity and, above all, the spin the filter had carried out of the bounce came from
+        the old friction, and the spin is what the next bounce turns on (the flight after it observes it weakly)."""
+        self.kf.x, self.kf.P, self.time = watch.x[:, None].copy(), watch.p.copy(), watch.t
+        self._refiltering = True  # the bounce is gone through again, not seen anew
+        for q in watch.points:
+            self.predict(q.time)
+            _kalman_update(self.kf, q.position, q.covariance)
+        self._refiltering = False
 
     def _collect(self, point: Point3) -> bool:
         """Buffer points until a ballistic fit through them is consistent, then start the track."""
@@ -373,6 +513,7 @@ class BallFilter:
         if not (touching and lateral < radius + self.model.radius):
             return False
         self.predict(t)
+        self._watch = None  # the racket, not the table, changed the flight
         v_out = ballistics.racket_rebound(self.kf.x[3:6, 0], velocity, n, self.model.racket_cor)
         self.kf.x[3:6, 0] = v_out
         self.kf.x[6:, 0] = 0.0
