@@ -11,6 +11,14 @@ tangential against MuJoCo) is added as process noise.
 Why spin is in the state: a 40 rad/s topspin curves the ball by ~2 cm over the last 150 ms and changes the
 bounce; the 0.4 s of flight before the bounce observe the Magnus curvature well enough to estimate it.
 
+The table's friction is learned from the bounces the filter tracks (``perception.learn_bounce``): a table's μ is
+0.1-0.3 where the brain believes one value, and a serve bounces on the server's half before the robot's. After a
+bounce, the points of the next 0.1 s are fitted for μ from the state before it (`fit_friction`; 0.1 s: at 0.05 s the
+fit's median error is nearly twice as large, and a serve's second bounce is ≥ 0.3 s after its first); a fit that
+identifies μ (the ball slid: a rolling ball's bounce is the same for every μ) is blended with the belief by their
+variances, and the bounce is filtered again with it. The learned value stays for the trial (the same table over
+tracks); the Brain, and with it the filter, is new each trial.
+
 Measurements are triangulated 3D points (linear H) with the triangulation's covariance. Outliers are gated by
 the Mahalanobis distance of the innovation. A track starts from a gravity-and-drag fit of the first points,
 restarts after a gap or after several consecutive gated points (a new ball), and is reset when the robot's own
@@ -42,13 +50,13 @@ _H = np.hstack([np.eye(3), np.zeros((3, 6))])
 _I9 = np.eye(9)
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md); a little slack for the model
 
-# Learning the table's friction from a tracked bounce (BounceLearner). A ball's friction on a table top is 0.1-0.3
+# Learning the table's friction from a tracked bounce (fit_friction, BallFilter._learn_bounce). A ball's friction on a table top is 0.1-0.3
 # (reference ball.md): the believed value is good to about ±0.1, and an estimate outside 0.03-0.6 is not a table.
 _FRICTION_BELIEF_STD = 0.1
 _FRICTION_RANGE = (0.03, 0.6)
 _FRICTION_STEP = 0.01        # finite-difference step of the sensitivity to μ
 _LEARN_WINDOW = 0.10         # s of fused points after the bounce that the fit uses
-_LEARN_MIN_POINTS = 10       # fewer fused points than this in the window: no estimate
+_LEARN_MIN_POINTS = 10       # of the window's 20 frames; fewer fused: no estimate
 _LEARN_MAX_STD = 0.05        # the fit's μ std must be below this (a rolling bounce has none: infinite std)
 
 
@@ -110,6 +118,13 @@ def _kalman_update(kf: KalmanFilter, z: np.ndarray, r: np.ndarray, s: np.ndarray
     kf.P_post = kf.P.copy()
     kf._log_likelihood = kf._likelihood = kf._mahalanobis = None
 
+
+def _propagate_frame(xl: list[float], dt: float, model: ballistics.BallModel) -> tuple[tuple[float, ...], list]:
+    """The filter's prediction over dt (one frame, normally) from the 9 floats (p, v, ω): one RK4 step up to 20 ms,
+    table bounces included; the state as 9 floats and the bounces."""
+    return ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, model, dt=min(max(dt, 1e-6), 0.02))
+
+
 @dataclass(frozen=True)
 class BounceEstimate:
     """What one tracked table bounce told of the table's friction: the fit, its std, and the belief after it."""
@@ -138,8 +153,7 @@ def _predicted_positions(x: np.ndarray, t0: float, times: list[float], model: ba
     out = np.empty((len(times), 3))
     t = t0
     for i, ti in enumerate(times):
-        dt = ti - t
-        s, _ = ballistics._propagate_floats(s[:3], s[3:6], s[6:], dt, model, dt=min(max(dt, 1e-6), 0.02))
+        s, _ = _propagate_frame(s, ti - t, model)
         out[i] = s[:3]
         t = ti
     return out
@@ -261,9 +275,7 @@ class BallFilter:
 
     def _propagate(self, x: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
         # ballistics.propagate_state on plain floats in and out: the float path converts its inputs anyway
-        xl = x.tolist()
-        s, bounces = ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, self.model,
-                                                  dt=min(max(dt, 1e-6), 0.02))
+        s, bounces = _propagate_frame(x.tolist(), dt, self.model)
         return np.array(s), bool(bounces)
 
     def _flight_jacobian(self, x: np.ndarray, dt: float) -> np.ndarray:
