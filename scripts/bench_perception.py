@@ -34,6 +34,7 @@ from wam_tt.camera_model import Frame, cameras_from_config
 from wam_tt.package_data import DATA_DIR
 from wam_tt.perception import Tracker, Triangulator
 from wam_tt.robot.control import InverseDynamicsController
+from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.robot.model import RobotModel
 from wam_tt.world import camera_truth
 from wam_tt.world import scene as scene_mod
@@ -91,6 +92,8 @@ class Bench:
         times, pos, vel, frames, frame_times, frame_us = [], [], [], [], [], []
         n_steps = round(max_time / cfg.physics.timestep)
         tau = zeros
+        # encoders that give angles only (realism's "encoders"): velocities as the brain makes them
+        joint_velocity = JointVelocityEstimator(len(self.rest), self.substeps * cfg.physics.timestep)
         for i in range(n_steps + 1):
             ball_now = w.ball_truth()
             t = w.time
@@ -106,6 +109,8 @@ class Bench:
                 break
             if i % self.substeps == 0:
                 q, qd = w.encoders()
+                if qd is None:
+                    qd = joint_velocity.update(q)
                 tau = self.controller.torque(q, qd, self.rest, zeros, zeros)
             w.step(tau)
         times, pos, vel = np.array(times), np.array(pos), np.array(vel)
