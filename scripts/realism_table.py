@@ -11,7 +11,8 @@ least `strategy.min_time_to_hit` = 150 ms before the hit). The rows:
   world (configs/ideal.toml: the world is what the robot believes, pinhole lenses) and the realistic one (the
   default);
 - one row per error source alone (launcher, 200 trials: the ideal world with only that source switched on; the
-  first 200 launcher trials of the ideal row are the same balls, and their return rate is the reference).
+  first 200 launcher trials of the ideal row are the same balls, and their return rate is the reference, as the
+  ideal row is the realistic row's: "vs ideal" is the difference in points on the same balls).
 
 `--quick` runs a tenth of every row, to check the table end to end. The table goes to stdout and to
 OUT/table.md; the summaries to OUT/table.json.
@@ -53,11 +54,11 @@ class Row:
 def rows() -> list[Row]:
     table = [
         Row("launcher, ideal", "launcher", 500, (IDEAL,)),
-        Row("launcher, realistic", "launcher", 500),
+        Row("launcher, realistic", "launcher", 500, reference="launcher, ideal"),
         Row("hanging, ideal", "hanging", 50, (IDEAL,)),
         Row("hanging, realistic", "hanging", 50),
         Row("real serves, ideal", "replay", SERVE_TRIALS, (SERVES, IDEAL)),
-        Row("real serves, realistic", "replay", SERVE_TRIALS, (SERVES,)),
+        Row("real serves, realistic", "replay", SERVE_TRIALS, (SERVES,), reference="real serves, ideal"),
     ]
     for source in REALISM_SOURCES:
         extra = (_REALISTIC_LENS,) if source == "distortion" else ()
