@@ -70,6 +70,7 @@ def test_scene_export_loads_in_plain_mujoco(tmp_path):
     (["eval", "--trials", "2", "--out", "o", "--set", 'realism.sources=["ball", "wind"]'], "wind"),
     (["trial", "--set", "realism.torque_constant_error=0.9"], "realism.torque_constant_error"),
     (["trial", "--set", "realism.drag_k=[0.14, 0.12]"], "realism.drag_k"),
+    (["trial", "--set", "perception.distortion=-0.32"], "perception.distortion"),
     (["trial", "--set", "realism.encoder_resolution=[1e-4, 1e-4]"], "realism.encoder_resolution"),
     # a recording that cannot be written: its folder is a file, or a place no file can be made (Linux /proc)
     (["trial", "--set", "trial.duration=0.1", "--rrd", "a_file/x.rrd"], "a_file/x.rrd"),

@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from wam_tt.config import REALISM_SOURCES, Config, RealismConfig
+from wam_tt.config import REALISM_SOURCES, Config, RealismConfig, load
 from wam_tt.package_data import PACKAGE_DIR
 from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.world import arm_truth
@@ -403,3 +403,19 @@ def test_friction_identification_needs_a_period_and_a_rate_of_zero_or_more():
     with pytest.raises(ValueError, match="friction_rate"):
         InverseDynamicsController(robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd), friction_rate=-1.0,
                                   dt=CONTROL_DT)
+
+
+def test_a_world_back_in_the_configured_world_carries_nothing_of_the_last_truth():
+    """set_truth with no physics and no arm after a realistic trial restores the configured model bit for bit."""
+    from wam_tt.episode import scene_for
+    from wam_tt.world import truth as world_truth
+    from wam_tt.world.sim import World
+
+    cfg = load()
+    scene = scene_for(cfg)
+    world = World(cfg, scene, truth=world_truth.draw(cfg, 3))
+    assert not np.array_equal(world.model.dof_frictionloss, scene.model.dof_frictionloss)
+    world.set_truth(world_truth.Truth())
+    for name in ("dof_frictionloss", "dof_damping", "body_mass", "body_inertia", "body_ipos", "actuator_gear",
+                 "geom_size", "geom_fluid", "pair_solref", "pair_friction", "body_invweight0"):
+        np.testing.assert_array_equal(getattr(world.model, name), getattr(scene.model, name), err_msg=name)

@@ -431,3 +431,14 @@ def test_the_rendered_rig_sees_through_the_true_cameras():
     # the centroid of a small blob is good to about a pixel; the calibrated cameras are pixels off
     assert np.median(to_true) < 1.5 and max(to_true) < 3.0
     assert np.median(to_calibrated) > 5.0
+
+
+def test_a_rendered_rig_draws_no_exposure_offsets_or_blur_it_cannot_show():
+    from wam_tt.config import load
+    from wam_tt.world import camera_truth
+
+    projected = camera_truth.draw(load(), 1).describe()
+    rendered = camera_truth.draw(load(overrides=["perception.rendered=true"]), 1).describe()
+    assert projected["sync_offsets"] is not None and projected["exposure"]
+    assert rendered["sync_offsets"] is None and not rendered["exposure"]
+    assert rendered["cameras"] == projected["cameras"]   # the rest of the installation is the same

@@ -38,7 +38,9 @@ class PhysicsBelief:
 class PerceptionBelief:
     """The rig as calibrated (poses, intrinsics, lens distortion) and the settings of triangulation and filter.
 
-    The cameras' noise, misses, false blobs and delivery latency are the world's (world.cameras), not here."""
+    The cameras' misses, false blobs and delivery latency are the world's (world.cameras), not here. One key is
+    on both sides: `pixel_noise`, the detector's noise, which the triangulator weights by and the world's cameras
+    add; no realism source draws it off the belief yet (docs/realism.md)."""
 
     cameras: tuple[tuple[float, float, float, float, float, float], ...]
     rate: float

@@ -493,6 +493,16 @@ def _check_realism(cfg: Config) -> None:
         value = getattr(r, f.name)
         if get_type_hints(RealismConfig)[f.name] == tuple[float, float] and value[0] > value[1]:
             raise ConfigError(f"realism.{f.name}: the range {list(value)} runs backwards (lower bound first)")
+    # a barrel lens (k1 < 0) folds the image over where d(r (1 + k1 r^2))/dr = 1 + 3 k1 r^2 turns negative: no
+    # undistortion can invert it there, so the calibrated lens and the truest one drawn must stay monotonic up to
+    # the image corner
+    p = cfg.perception
+    corner2 = ((p.width / 2) ** 2 + (p.height / 2) ** 2) / p.focal_length**2
+    worst = p.distortion * (1.0 + r.distortion_error)
+    if min(p.distortion, worst) < 0 and 1.0 + 3.0 * min(p.distortion, worst) * corner2 <= 0:
+        raise ConfigError(f"perception.distortion: k1 = {p.distortion:g} (up to {worst:g} with "
+                          f"realism.distortion_error) folds the image over before its corner; k1 must stay above "
+                          f"{-1.0 / (3.0 * corner2):.3g}")
     # a Gilbert-Elliott chain that leaves its bad state after 1/L frames on average is bad at most L / (1 + L) of
     # the time
     most = r.miss_burst[0] / (1.0 + r.miss_burst[0])

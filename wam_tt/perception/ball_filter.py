@@ -43,7 +43,7 @@ from filterpy.kalman import KalmanFilter
 from wam_tt import ballistics
 
 if TYPE_CHECKING:
-    from wam_tt.config import PerceptionConfig
+    from wam_tt.belief import PerceptionBelief
     from wam_tt.perception.triangulation import Point3
 
 _H = np.hstack([np.eye(3), np.zeros((3, 6))])
@@ -218,7 +218,7 @@ class BallFilter:
     the ball touches the racket when its centre is a ball radius plus that from the blade's mid-plane.
     """
 
-    def __init__(self, cfg: PerceptionConfig, model: ballistics.BallModel, racket_half_thickness: float):
+    def __init__(self, cfg: PerceptionBelief, model: ballistics.BallModel, racket_half_thickness: float):
         self.cfg, self.model = cfg, model
         self.racket_half_thickness = float(racket_half_thickness)
         self.kf = KalmanFilter(dim_x=9, dim_z=3)

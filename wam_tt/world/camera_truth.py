@@ -121,7 +121,10 @@ def draw(cfg: Config, seed: int) -> RigTruth | None:
         fields["stamp_jitter"] = float(uniform(rng, r.timestamp_jitter))
         fields["clock_offset"] = float(signed(rng, r.clock_offset))
         fields["timing_seed"] = int(stream(cfg, "timing", seed).integers(_SEED_RANGE))
-    if r.applies("sync"):
+    # the rendered rig renders each frame at one instant with a sharp shutter: it cannot show an exposure offset
+    # or a streak, so neither is drawn (nor recorded as applied) for it
+    rendered = cfg.perception.rendered
+    if r.applies("sync") and not rendered:
         rng = stream(cfg, "sync", None)
         size = uniform(rng, r.sync_offset, n)
         sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
@@ -139,7 +142,7 @@ def draw(cfg: Config, seed: int) -> RigTruth | None:
             fields["false_blob"] = FalseBlob(int(camera * n), float(u * p.width), float(v * p.height),
                                              r.false_blob_win)
         fields["false_blob_seed"] = int(rng.integers(_SEED_RANGE))
-    if r.applies("blur"):
+    if r.applies("blur") and not rendered:
         fields["exposure"] = r.exposure
         fields["blur_seed"] = int(stream(cfg, "blur", seed).integers(_SEED_RANGE))
     return RigTruth(**fields)

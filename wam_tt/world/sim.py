@@ -16,6 +16,7 @@ import numpy as np
 
 from wam_tt.config import Config
 from wam_tt.world import scene as scene_mod
+from wam_tt.world.arm_truth import ArmTruth
 from wam_tt.world.launcher import BallState
 from wam_tt.world.truth import Truth
 
@@ -75,10 +76,15 @@ class World:
 
         Each part writes its values into this world's model from the scene's nominal model, so a world reused
         for trial after trial (the dm-control composer's) carries nothing of one trial's truth into the next."""
-        self.truth = truth
-        for part in (truth.physics, truth.arm):
-            if part is not None:
-                part.apply(self.model, self.scene)
+        previous, self.truth = self.truth, truth
+        if truth.physics is not None:
+            truth.physics.apply(self.model, self.scene)
+        elif previous.physics is not None:   # back to the configured ball, table and racket
+            scene_mod.apply_ball_table_racket(self.model, self.scene, self.scene.config)
+        if truth.arm is not None:
+            truth.arm.apply(self.model, self.scene)
+        elif previous.arm is not None:       # back to the modelled arm
+            ArmTruth().apply(self.model, self.scene)
         arm = truth.arm
         self._encoder_quantum = None if arm is None else arm.encoder_resolution
 

@@ -16,6 +16,8 @@ if TYPE_CHECKING:
     from wam_tt.config import Config
 
 # spawn keys of the random streams: one per source, per trial and per installation
+# (0x1A is also the launcher's spawn key, episode.trial_rng: with realism.installation equal to a trial seed the
+# two share a SeedSequence root, whose spawned children are independent streams all the same)
 _TRIAL_STREAM, _INSTALLATION_STREAM = 0x7E, 0x1A
 
 
