@@ -40,6 +40,7 @@ from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.strategy.hitting import HittingPlanner
 from wam_tt.strategy.supervisor import Supervisor
+from wam_tt.world import truth as world_truth
 from wam_tt.world.cameras import CameraRig
 from wam_tt.world.judge import Judge
 from wam_tt.world.sim import World
@@ -102,8 +103,9 @@ def run_trials(cfg, n: int) -> tuple[float, float]:
 
 
 def bare_steps(cfg, seconds: float, seed: int) -> tuple[float, float]:
-    """(wall, CPU) seconds of `seconds` of simulated time of the same scene, with nothing but mj_step."""
-    world = World(cfg)
+    """(wall, CPU) seconds of `seconds` of simulated time of the same scene, with nothing but mj_step: the world
+    of trial `seed`, its drawn truth included (the realistic arm's friction constraints cost MuJoCo time too)."""
+    world = World(cfg, truth=world_truth.draw(cfg, seed))
     world.reset(episode.initial_ball(cfg, "launcher", seed, None), np.array(cfg.robot.rest_posture))
     m, d = world.model, world.data
     n = round(seconds / m.opt.timestep)
