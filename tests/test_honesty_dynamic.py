@@ -11,6 +11,7 @@ must be the same, bit for bit.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -37,21 +38,66 @@ WORLD_ONLY = {
     "hanging.string_length": 0.8,
     "hanging.disc_radius": 0.1,
     "trial.duration": 1.7,
-    # the world's truth: how it departs from the belief, and every range it draws from
-    "realism.profile": "ideal",
-    "realism.sources": ["ball", "misses"],
-    "realism.installation": 7,
-    "realism.drag_k": [0.1, 0.11],
-    "realism.table_cor": [0.8, 0.85],
-    "realism.racket_cor": [0.7, 0.72],
-    "realism.camera_position_error": [0.01, 0.02],
-    "realism.distortion_error": 0.5,
-    "realism.miss_rate": [0.2, 0.3],
-    "realism.coulomb_proximal": [3.0, 4.0],
-    "realism.inertial_error": [0.2, 0.3],
-    "realism.actuation_delay": 3,
-    "realism.torque_constant_error": 0.2,
 }
+
+
+def _scrambled_realism() -> dict:
+    """Every key of the realism section, moved off its default and still valid: the whole of the world's truth."""
+    out = {"realism.profile": "ideal", "realism.sources": ["ball", "misses"], "realism.installation": 7}
+    for f in dataclasses.fields(config_mod.RealismConfig):
+        key, value = f"realism.{f.name}", f.default
+        if key in out:
+            continue
+        if isinstance(value, tuple) and len(value) == 2 and f.name != "encoder_resolution":
+            out[key] = [(value[0] + value[1]) / 2, value[1]]    # the upper half of the range
+        elif isinstance(value, tuple):
+            out[key] = [2 * v for v in value]
+        elif isinstance(value, int):
+            out[key] = value + 1
+        else:
+            out[key] = value / 2
+    return out
+
+
+WORLD_ONLY |= _scrambled_realism()
+
+#: world keys the replay does not scramble, and why
+NOT_SCRAMBLED = {
+    "physics.timestep": "the physics step and the control rate must divide; the brain has the control rate",
+    "physics.speculative": "a solver switch like physics.integrator",
+    "launcher.spin_min": "the launcher's other ranges are scrambled",
+    "launcher.spin_max": "the launcher's other ranges are scrambled",
+    "hanging.anchor": "the string's other keys are scrambled",
+    "hanging.enabled": "the hanging scenario switches it on itself",
+    "hanging.racket_velocity": "a task input (belief.Task), not the world's",
+    "perception.rendered": "needs an OpenGL context; the world's rig only",
+    "perception.render_width": "the rendered rig's only",
+    "perception.render_height": "the rendered rig's only",
+}
+
+
+def _belief_keys() -> set[str]:
+    """Every config key `belief.of` carries, found from the Belief's own fields."""
+    cfg = config_mod.Config()
+    keys = set()
+    for part in dataclasses.fields(belief.Belief):
+        for f in dataclasses.fields(getattr(belief.of(cfg), part.name)):
+            keys.add(f"{part.name}.{f.name}")
+    return keys
+
+
+def _world_keys() -> set[str]:
+    return {f"{section}.{key}" for section, values in config_mod.to_dict(config_mod.Config()).items()
+            for key in values} - _belief_keys()
+
+
+def test_every_world_key_is_scrambled_or_says_why_not():
+    """A key added to the world's side must be scrambled by the replay (or named here with its reason), and no
+    scrambled key may be one the brain is built from."""
+    assert not set(WORLD_ONLY) & _belief_keys()
+    assert not set(NOT_SCRAMBLED) & _belief_keys()
+    unlisted = _world_keys() - set(WORLD_ONLY) - set(NOT_SCRAMBLED)
+    assert not unlisted, f"world keys neither scrambled nor excused: {sorted(unlisted)}"
 
 
 def _overrides(values: dict) -> list[str]:
