@@ -34,8 +34,8 @@ from wam_tt.camera_model import Frame, cameras_from_config
 from wam_tt.package_data import DATA_DIR
 from wam_tt.perception import Tracker, Triangulator
 from wam_tt.robot.control import InverseDynamicsController
-from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.robot.model import RobotModel
+from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.world import camera_truth
 from wam_tt.world import scene as scene_mod
 from wam_tt.world import truth as world_truth

@@ -104,8 +104,8 @@ def _median(summary: dict, key: str, scale: float, fmt: str) -> str:
 
 
 def markdown(results: list[tuple[Row, dict, float | None]]) -> str:
-    lines = ["| world | trials | hit % (95 % CI) | returned % (95 % CI) | vs ideal [points] | racket speed error "
-             "median % | racket direction error median ° | prediction error median cm |",
+    lines = [("| world | trials | hit % (95 % CI) | returned % (95 % CI) | vs ideal [points] | racket speed error "
+              "median % | racket direction error median ° | prediction error median cm |"),
              "|---|---|---|---|---|---|---|---|"]
     for row, s, ref in results:
         returns = s["return_rate"] if row.scenario != "hanging" else None

@@ -10,7 +10,6 @@ from wam_tt.config import load
 from wam_tt.episode import run_trial
 from wam_tt.package_data import CONFIGS_DIR
 
-
 # The racket's speed and direction at the hit, and the hitting-point prediction: in the world the brain believes the
 # strike is as planned to a few per cent; in the realistic one the arm's unmodelled friction, inertials, delay and
 # torque constants and the ball's and cameras' errors widen them (docs/realism.md: over 500 launcher trials the

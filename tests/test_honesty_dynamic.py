@@ -16,9 +16,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wam_tt import belief
+from wam_tt import belief, episode
 from wam_tt import config as config_mod
-from wam_tt import episode
 from wam_tt.strategy.brain import Brain
 
 #: keys the brain must never read: the world's solver, the cameras' faults and delivery, the sources of balls

@@ -38,9 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from wam_tt import belief
+from wam_tt import belief, episode, evaluation
 from wam_tt import config as config_mod
-from wam_tt import episode, evaluation
 from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import atomic_write
 from wam_tt.primitives.power import PoWER

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wam_tt import ballistics
-from wam_tt.camera_model import Frame
 from wam_tt.belief import Belief, RobotState, Task
+from wam_tt.camera_model import Frame
 from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.ik import RacketIK
@@ -55,11 +55,12 @@ class BrainLog:
 
 
 class Brain:
-    def __init__(self, belief: Belief, demo: Demonstration, task: Task = Task(),
-                 strike_weights: np.ndarray | None = None, state: RobotState = RobotState()):
-        """`state`: what the robot keeps between trials (its identified joint friction), an input like the
-        belief and the task."""
-        self.belief, self.task, self.state = belief, task, state
+    def __init__(self, belief: Belief, demo: Demonstration, task: Task | None = None,
+                 strike_weights: np.ndarray | None = None, state: RobotState | None = None):
+        """`task`: the rally unless given; `state`: what the robot keeps between trials (its identified joint
+        friction; none unless given), an input like the belief and the task."""
+        self.belief, self.task = belief, task or Task()
+        self.state = state or RobotState()
         self.robot = robot_model(belief.robot, belief.racket)
         self.rest = np.array(belief.robot.rest_posture)
         self.tracker = Tracker(belief)
@@ -75,7 +76,8 @@ class Brain:
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd),
                                                     friction_rate=belief.robot.friction_adaptation, dt=dt,
-                                                    friction=state.coulomb or None, viscous=state.viscous or None)
+                                                    friction=self.state.coulomb or None,
+                                                    viscous=self.state.viscous or None)
         # the joint velocities the brain makes itself, from encoders that give angles only (one tick a period)
         self.joint_velocity = JointVelocityEstimator(self.robot.nq, dt)
         self.plan: HittingPlan | None = None
