@@ -54,11 +54,6 @@ class Truth:
         return {"cameras": None if cams is None else {k: v for k, v in cams.items() if k not in _CAMERA_TRIAL_KEYS},
                 "arm": None if self.arm is None else self.arm.describe()}
 
-    def describe(self) -> dict:
-        """The drawn values as plain JSON-able data (saved with a run, shown by `wam-tt trial --json`)."""
-        return {name: (None if part is None else part.describe())
-                for name, part in (("physics", self.physics), ("cameras", self.cameras), ("arm", self.arm))}
-
 
 def draw(cfg: Config, seed: int) -> Truth:
     """The truth of trial `seed` under `cfg.realism`."""
