@@ -12,6 +12,7 @@ from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy import demonstration
 from wam_tt.strategy.hitting import HittingParams, HittingPlanner
+from wam_tt.strategy.library import Strike
 from wam_tt.strategy.supervisor import STAGES, Supervisor, SupervisorParams
 
 DT = 0.002
@@ -47,10 +48,15 @@ def _run(supervisor, plans, until):
     return out
 
 
+def _supervisor(cfg, demo, planner, rest, demos=None):
+    strikes = [Strike.imitate(f"strike {i}", d, SupervisorParams.n_weights) for i, d in enumerate(demos or [demo])]
+    return Supervisor(strikes, (planner.ik.lo, planner.ik.hi), rest, DT, SupervisorParams.from_config(cfg.strategy))
+
+
 def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
     cfg, demo, robot, planner, rest = parts
     plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
-    sup = Supervisor(demo, planner, rest, DT, SupervisorParams.from_config(cfg.strategy))
+    sup = _supervisor(cfg, demo, planner, rest)
     trace = _run(sup, [(0.2, plan)], 3.0)
     names = [s.name for s in sup.log.stages]
     assert names == ["await", "swing_back", "strike", "follow_through", "return", "await"]
@@ -73,7 +79,7 @@ def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
     cfg, demo, robot, planner, rest = parts
     first = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
     second = _plan(planner, rest, 1.01, [0.2, -2.0, 0.95], [0.1, -2.1, -1.6])
-    sup = Supervisor(demo, planner, rest, DT, SupervisorParams.from_config(cfg.strategy))
+    sup = _supervisor(cfg, demo, planner, rest)
     trace = _run(sup, [(0.2, first), (0.75, second)], 1.3)
     q = np.array([row[2] for row in trace])
     qd = np.array([row[3] for row in trace])
@@ -92,7 +98,7 @@ def test_no_strike_without_time(parts):
     cfg, demo, _robot, planner, rest = parts
     plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
     late = dataclasses.replace(plan, time=0.1)   # offered when the hit is due in 0.1 s
-    sup = Supervisor(demo, planner, rest, DT, SupervisorParams.from_config(cfg.strategy))
+    sup = _supervisor(cfg, demo, planner, rest)
     trace = _run(sup, [(0.0, late)], 0.3)
     assert {row[1] for row in trace} == {"await"}
     assert all(np.allclose(row[2], rest) for row in trace)

@@ -207,6 +207,31 @@ class StrategyConfig:
                                doc="strike demonstration, relative to the package root or absolute")
     primitive: str = _spec("", doc="learned strike primitive file (wam-tt learn), absolute or relative to the "
                                    "working directory; empty: the one imitated from the demonstration")
+    library: tuple[str, ...] = _spec((), doc="demonstrations of the strike library, each imitated into its own "
+                                             "hitting primitive (paths as for demonstration); empty: the "
+                                             "demonstration alone")
+    selection: str = _spec("nearest", choices=("nearest", "mixture"),
+                           doc="which strikes of the library play a ball: the one whose demonstrated ball is "
+                               "nearest the coming one, or the gating's mixture of all")
+    gating: str = _spec("", doc="learned gating file (wam-tt learn --gating), absolute or relative to the "
+                                "working directory; empty: the initial gating, a soft nearest choice")
+    hitting: str = _spec("plane", choices=("plane", "chosen"),
+                         doc="where to hit: where the ball crosses the virtual hitting plane, or the point along "
+                             "its flight that the hitting cost prefers")
+    hitting_region: tuple[float, float] = _spec((-2.3, -0.9),
+                                                doc="chosen hitting: candidate points where the ball crosses y "
+                                                    "from the first to the second value [m]")
+    hitting_step: float = _spec(0.1, lo=0.01, hi=1.0, doc="chosen hitting: spacing of the candidates along y [m]")
+    cost_time: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of a short preparation (time to the hit "
+                                                "under strike and swing back)")
+    cost_range: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of the joints' closeness to their range")
+    cost_speed: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of the joint hitting speed (of its limit)")
+    cost_accel: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of the swing back's acceleration (of "
+                                                 "200 rad/s^2)")
+    cost_torque: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of the hitting torque (of the limits)")
+    cost_racket: float = _spec(0.5, lo=0.0, doc="hitting cost: weight of the racket speed (of its limit)")
+    cost_fallback: float = _spec(0.5, lo=0.0, doc="hitting cost: added for a fallback shot (longer flight, "
+                                                    "centre target)")
 
 
 @dataclass(frozen=True)
@@ -479,7 +504,19 @@ def _check_cross_fields(cfg: Config) -> None:
     _check_launcher(cfg)
     _check_hanging(cfg)
     _check_arm(cfg)
+    _check_strategy(cfg)
     _check_realism(cfg)
+
+
+def _check_strategy(cfg: Config) -> None:
+    s = cfg.strategy
+    near, far = s.hitting_region
+    if not near < far:
+        raise ConfigError(f"strategy.hitting_region: {list(s.hitting_region)} must run from the robot's side "
+                          "toward the net (first value smaller)")
+    if s.primitive and len(s.library) > 1:
+        raise ConfigError("strategy.primitive: a learned strike primitive replaces one strike; the library "
+                          f"holds {len(s.library)} (set strategy.library = [] or one entry)")
 
 
 def _check_realism(cfg: Config) -> None:

@@ -23,6 +23,7 @@ from wam_tt.config import Config, ConfigError, arm_joints
 from wam_tt.package_data import DATA_DIR, PACKAGE_DIR
 from wam_tt.strategy import demonstration
 from wam_tt.strategy.brain import Brain
+from wam_tt.strategy.gating import Gating, GatingError, load_gating
 from wam_tt.strategy.hitting import speed_and_angle_error
 from wam_tt.strategy.strike_primitive import PrimitiveError, StrikePrimitive, load_primitive
 from wam_tt.strategy.supervisor import SupervisorParams
@@ -127,6 +128,32 @@ def load_demonstration(path: str, robot_model: str) -> demonstration.Demonstrati
         raise ConfigError(f"strategy.demonstration: {exc}") from None
 
 
+def strike_library(cfg: Config) -> list[demonstration.Demonstration]:
+    """The demonstrations of the strike library (`strategy.library`, or the one `strategy.demonstration`)."""
+    paths = cfg.strategy.library or (cfg.strategy.demonstration,)
+    return [load_demonstration(p, cfg.robot.model) for p in paths]
+
+
+def configured_gating(path: str) -> Gating | None:
+    """The gating file of `strategy.gating` (None when unset), read again when it has changed: `wam-tt learn
+    --gating` rewrites its gating.npz after every iteration."""
+    if not path:
+        return None
+    try:
+        stamp = os.stat(path).st_mtime_ns
+    except OSError:
+        stamp = None
+    return _load_configured_gating(path, stamp)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_configured_gating(path: str, stamp: int | None) -> Gating:
+    try:
+        return load_gating(path)
+    except GatingError as exc:
+        raise ConfigError(f"strategy.gating: {exc}") from None
+
+
 def configured_primitive(path: str) -> StrikePrimitive:
     """The primitive file of `strategy.primitive` (absolute, or relative to the working directory), read again
     when it has changed: `wam-tt learn` rewrites its primitive.npz after every iteration."""
@@ -196,27 +223,31 @@ def is_long_ball(cfg: Config, ball: BallState) -> bool:
 
 
 def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None = None,
-              keep_episode: bool = False, primitive: StrikePrimitive | None = None
+              keep_episode: bool = False, primitive: StrikePrimitive | None = None, gating: Gating | None = None
               ) -> tuple[TrialResult, Episode | None]:
     """One seeded trial. The strike primitive is `primitive` if given, else the file `strategy.primitive` if
-    set, else the one imitated from the demonstration."""
+    set, else the one imitated from the demonstration; the gating of a strike library likewise `gating`, the
+    file `strategy.gating`, or the initial gating."""
     wall0 = time.perf_counter()
     cfg = scenario_config(cfg, scenario)
     scene = scene_for(cfg)
     trial_truth = world_truth.draw(cfg, seed)
     world = World(cfg, scene, truth=trial_truth)
-    demo = load_demonstration(cfg.strategy.demonstration, cfg.robot.model)
+    demos = strike_library(cfg)
     if primitive is None and cfg.strategy.primitive:
         primitive = configured_primitive(cfg.strategy.primitive)
     if primitive is not None:
         # the brain's config only: the world (and its compiled scene, cached per config) stays the same
         cfg = primitive.apply(cfg)
     try:
-        brain = Brain(belief.of(cfg), demo, belief.task_of(cfg, scenario),
+        brain = Brain(belief.of(cfg), demos, belief.task_of(cfg, scenario),
                       strike_weights=primitive.weights if primitive is not None else None,
-                      state=installation.robot_state(cfg))
+                      state=installation.robot_state(cfg),
+                      gating=gating if gating is not None else configured_gating(cfg.strategy.gating))
     except PrimitiveError as exc:
         raise ConfigError(f"strike primitive: {exc}") from None
+    except ValueError as exc:   # a library the selection cannot choose from, a gating that does not fit it
+        raise ConfigError(str(exc)) from None
     if scenario == "hanging":
         scene_mod.place_string(world.model, *hanging_ball(cfg, seed))
     ball = initial_ball(cfg, scenario, seed, ball_states)

@@ -9,6 +9,7 @@ the robot's `Belief` (wam_tt.belief) and its `Task`, never from the world's side
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,13 +23,19 @@ from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.strategy.demonstration import Demonstration
+from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.hitting import HittingParams, HittingPlan, HittingPlanner
+from wam_tt.strategy.hitting_point import HitCost, StrikeSelector
+from wam_tt.strategy.library import Strike
+from wam_tt.strategy.strike_primitive import StrikePrimitive
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
 
 # one Pinocchio model per arm and racket, per process (building and checking one costs ~20 ms): every trial of
 # a batch worker shares it. Its Data is scratch space that each query fills before it reads it, and the trials of a
 # process run one after another, so sharing it changes no result.
 robot_model = functools.lru_cache(maxsize=4)(RobotModel.from_config)
+#: a chosen hitting point is given up, and chosen again, after this many infeasible re-plans before the strike
+RECHOOSE_AFTER = 3
 
 
 @dataclass
@@ -55,10 +62,13 @@ class BrainLog:
 
 
 class Brain:
-    def __init__(self, belief: Belief, demo: Demonstration, task: Task | None = None,
-                 strike_weights: np.ndarray | None = None, state: RobotState | None = None):
-        """`task`: the rally unless given; `state`: what the robot keeps between trials (its identified joint
-        friction; none unless given), an input like the belief and the task."""
+    def __init__(self, belief: Belief, demos: Demonstration | Sequence[Demonstration], task: Task | None = None,
+                 strike_weights: np.ndarray | None = None, state: RobotState | None = None,
+                 gating: Gating | None = None):
+        """`demos`: the strike library's demonstrations (or the one demonstration); `task`: the rally unless
+        given; `state`: what the robot keeps between trials (its identified joint friction; none unless given);
+        `strike_weights`: a learned shape for the first strike; `gating`: learned gating parameters (else the
+        initial gating). All inputs like the belief and the task, none of them the world's."""
         self.belief, self.task = belief, task or Task()
         self.state = state or RobotState()
         self.robot = robot_model(belief.robot, belief.racket)
@@ -67,12 +77,24 @@ class Brain:
         self.ball_model = ballistics.from_config(belief)
         s = belief.strategy
         self.hitting = HittingParams.from_config(s)
-        ik = RacketIK(self.robot, preferred=demo.q[demo.hit_index], preferred_velocity=demo.qd[demo.hit_index])
-        self.planner = HittingPlanner(self.hitting, self.ball_model, ik, belief.table.net_height,
-                                      racket_half_thickness=belief.racket.thickness / 2)
+        demos = [demos] if isinstance(demos, Demonstration) else list(demos)
+        n_weights = SupervisorParams.n_weights
+        self.strikes = [Strike.imitate(f"strike {i}", d, n_weights, strike_weights if i == 0 else None)
+                        for i, d in enumerate(demos)]
+        if strike_weights is not None:
+            # a learned shape (wam-tt learn) in place of the imitated one
+            StrikePrimitive(strike_weights).check_shape(self.rest.size, n_weights)
+        self.selector = StrikeSelector(self.strikes, s.selection, gating)
+        # one planner per strike: its IK prefers the strike's own demonstrated hitting posture and velocity
+        self.planners = [HittingPlanner(self.hitting, self.ball_model,
+                                        RacketIK(self.robot, preferred=k.q_hit, preferred_velocity=k.qd_hit),
+                                        belief.table.net_height, racket_half_thickness=belief.racket.thickness / 2)
+                         for k in self.strikes]
+        self.planner = self.planners[0]
         dt = 1.0 / belief.robot.control_rate
-        self.supervisor = Supervisor(demo, self.planner, self.rest, dt, SupervisorParams.from_config(s),
-                                     strike_weights=strike_weights)
+        self.supervisor = Supervisor(self.strikes, (self.planner.ik.lo, self.planner.ik.hi), self.rest, dt,
+                                     SupervisorParams.from_config(s))
+        self.hit_cost = HitCost(s, self.robot, self.supervisor)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd),
                                                     friction_rate=belief.robot.friction_adaptation, dt=dt,
@@ -87,6 +109,7 @@ class Brain:
         self._last_plan_time = -np.inf
         self._plan_spread = np.inf
         self._plane_y: float | None = None
+        self._infeasible = 0
         self._lead = s.strike_time + s.swing_back_time + 0.1
 
     # ---------------------------------------------------------------------------------------------- one tick
@@ -117,7 +140,7 @@ class Brain:
                 self.plan = new_plan
                 self._last_plan_time = t
         elif self.supervisor.stage == "return":
-            self.plan, self._plane_y, self._plan_spread = None, None, np.inf
+            self.plan, self._plane_y, self._plan_spread, self._infeasible = None, None, np.inf, 0
         q_des, qd_des, qdd_des = self.supervisor.desired(t, q, qd, self.plan)
         tau = self.controller.torque(q, qd, q_des, qd_des, qdd_des)
         self.peak_qdd_des = max(self.peak_qdd_des, float(np.abs(qdd_des).max()))
@@ -156,15 +179,27 @@ class Brain:
         self.log.plans.append((t, plan, state, (centre.copy(), rot.copy())))
 
     def _plan_rally(self, t: float, q: np.ndarray) -> HittingPlan | None:
-        """Plan (or re-plan) from the filter's predicted crossing of the virtual hitting plane.
+        """Plan (or re-plan) for the coming ball, on one plane y = const per ball.
 
-        A ball that cannot be hit there (out of reach, or only with a near-singular posture) is tried on a plane
-        nearer the table, where a ball that drops after its bounce is still higher, and then on one farther from
-        it, where a long ball that bounces near the plane has risen again.
+        `strategy.hitting = "plane"`: the virtual hitting plane; a ball that cannot be hit there (out of reach,
+        or only with a near-singular posture) is tried on a plane nearer the table, where a ball that drops
+        after its bounce is still higher, and then on one farther from it, where a long ball that bounces near
+        the plane has risen again. `"chosen"`: every candidate point along the predicted flight in the hitting
+        region is planned, and the feasible one of least hitting cost (`HitCost`) is taken.
         """
         if self._plane_y is not None:
             # one plane per ball: switching planes mid-swing would change the hitting time abruptly
-            return self._plan_on(self._plane_y, t, q)[0]
+            plan, infeasible = self._plan_on(self._plane_y, t, q)
+            if plan is None and infeasible and self._may_rechoose():
+                self._infeasible += 1
+                if self._infeasible >= RECHOOSE_AFTER:
+                    # the ball the choice was made for is not the ball coming (the bounce changed it)
+                    self._plane_y, self._infeasible = None, 0
+            elif plan is not None:
+                self._infeasible = 0
+            return plan
+        if self.belief.strategy.hitting == "chosen":
+            return self._choose(t, q)
         offset = self.belief.strategy.fallback_plane_offset
         y = self.hitting.plane_y
         planes = (y, y + offset, y - offset) if offset > 0 else (y,)
@@ -177,6 +212,24 @@ class Brain:
                 return None
         return None
 
+    def _may_rechoose(self) -> bool:
+        return self.belief.strategy.hitting == "chosen" and self.supervisor.stage in ("await", "swing_back")
+
+    def _choose(self, t: float, q: np.ndarray) -> HittingPlan | None:
+        """The candidate hitting point of least cost along the predicted flight (None if none is feasible)."""
+        best: HittingPlan | None = None
+        best_y = None
+        for plane_y in self.hit_cost.candidates():
+            plan, _ = self._plan_on(plane_y, t, q)
+            if plan is not None and (best is None or plan.cost < best.cost):
+                best, best_y = plan, plane_y
+        if best is not None:
+            self._plane_y = best_y
+            # the planners' warm starts must come from the chosen point, not from the last candidate tried
+            planner = self.planners[int(np.argmax(best.weights))] if best.weights is not None else self.planner
+            planner.remember(best)
+        return best
+
     def _plan_on(self, plane_y: float, t: float, q: np.ndarray) -> tuple[HittingPlan | None, bool]:
         """A plan on the plane y = plane_y, and whether the planner found the ball there infeasible."""
         # a crossing later than the lead is not planned for: the prediction need not look further
@@ -185,7 +238,8 @@ class Brain:
             return None, False
         # a ball that bounces twice on the robot's half before the plane is not hit there (a serve may bounce
         # on the server's half first)
-        if sum(y < 0 for y in pred.bounce_y) > 1:
+        robot_side = [y for y in pred.bounce_y if y < 0]
+        if len(robot_side) > 1:
             return None, False
         # right after a bounce the filter is unsure for a few frames: once there is a plan, keep it until the
         # prediction is trustworthy again (or at least as sure as the one the plan came from), rather than
@@ -193,10 +247,16 @@ class Brain:
         spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
         if self.plan is not None and spread > max(self.belief.strategy.max_prediction_std, self._plan_spread):
             return None, False
-        plan = self.planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
-        if plan is not None and not self.supervisor.can_strike(plan):
-            plan = None
+        weights = self.selector.weights(pred.position, pred.velocity, robot_side[0] if robot_side else None)
+        planner = self.planners[int(np.argmax(weights))] if weights is not None else self.planner
+        plan = planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
         if plan is not None:
+            plan.weights = weights
+            if not self.supervisor.can_strike(plan):
+                plan = None
+        if plan is not None:
+            if self.belief.strategy.hitting == "chosen":
+                plan.cost = self.hit_cost(plan, t, q)
             self._plan_spread = spread
         return plan, plan is None
 

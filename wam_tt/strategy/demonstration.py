@@ -36,6 +36,9 @@ class Demonstration:
     hit_racket_pos: np.ndarray  # the ball centre the racket meets at the hit (3,)
     hit_racket_normal: np.ndarray
     hit_racket_vel: np.ndarray  # racket velocity at the hit (3,)
+    # the demonstrated ball (optional: a strike library's gating compares the ball it meets with these)
+    hit_ball_vel: np.ndarray | None = None   # the ball's velocity just before the hit (3,)
+    hit_after_bounce: float | None = None    # time from the ball's bounce on the robot's half to the hit [s]
 
     def __post_init__(self) -> None:
         """The arrays must describe one trajectory: the primitive learned from it would be garbage otherwise."""
@@ -78,7 +81,9 @@ class Demonstration:
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, t=self.t, q=self.q, qd=self.qd, qdd=self.qdd, phase_times=self.phase_times,
                  hit_time=self.hit_time, hit_racket_pos=self.hit_racket_pos,
-                 hit_racket_normal=self.hit_racket_normal, hit_racket_vel=self.hit_racket_vel)
+                 hit_racket_normal=self.hit_racket_normal, hit_racket_vel=self.hit_racket_vel,
+                 **({} if self.hit_ball_vel is None else {"hit_ball_vel": self.hit_ball_vel}),
+                 **({} if self.hit_after_bounce is None else {"hit_after_bounce": self.hit_after_bounce}))
 
 
 def load(path: str | Path, joints: tuple[tuple[str, float, float], ...] | None = None) -> Demonstration:
@@ -97,6 +102,10 @@ def load(path: str | Path, joints: tuple[tuple[str, float, float], ...] | None =
             ("t", (None,)), ("q", (None, None)), ("qd", (None, None)), ("qdd", (None, None)),
             ("phase_times", (len(PHASES) + 1,)), ("hit_racket_pos", (3,)), ("hit_racket_normal", (3,)),
             ("hit_racket_vel", (3,)))}
+        if "hit_ball_vel" in fields:
+            arrays["hit_ball_vel"] = npz.shaped(fields, "hit_ball_vel", where, (3,))
+        if "hit_after_bounce" in fields:
+            arrays["hit_after_bounce"] = npz.number(fields, "hit_after_bounce", where)
         demo = Demonstration(**arrays, hit_time=npz.number(fields, "hit_time", where))
         if joints is not None:
             demo.check_joints(joints)

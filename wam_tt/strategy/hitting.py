@@ -56,6 +56,8 @@ class HittingPlan:
     q: np.ndarray               # joint hitting posture
     qd: np.ndarray              # joint hitting velocity
     fallback: str = ""          # "" when the plan is as asked, else what was given up
+    weights: np.ndarray | None = None  # the strike library's gating weights for this hit (None: the first strike)
+    cost: float = 0.0           # the hitting-point cost it was chosen by (strategy.hitting = "chosen")
 
 
 def _landing(start, vel, spin, flight_time, model) -> np.ndarray:
@@ -115,6 +117,10 @@ class HittingPlanner:
 
     def reset(self) -> None:
         self._last_vout = self._last_q = None
+
+    def remember(self, plan: HittingPlan) -> None:
+        """Warm-start the next plan from this one (after candidates that were tried and not taken)."""
+        self._last_vout, self._last_q = plan.ball_vel_out, plan.q
 
     def _shot(self, pos, spin, target, flight_time):
         vout = outgoing_velocity(pos, target, flight_time, spin, self.model, guess=self._last_vout)

@@ -27,14 +27,16 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from wam_tt.primitives.dmp import DMP
-from wam_tt.strategy.demonstration import Demonstration, Quintic, quintic_coefficients
-from wam_tt.strategy.hitting import HittingPlan, HittingPlanner
-from wam_tt.strategy.strike_primitive import StrikePrimitive
+from wam_tt.strategy.demonstration import Quintic, quintic_coefficients
+from wam_tt.strategy.hitting import HittingPlan
+from wam_tt.strategy.library import Strike
 
 if TYPE_CHECKING:
     from wam_tt.config import StrategyConfig
 
 STAGES = ("await", "swing_back", "strike", "follow_through", "return")
+#: a strike whose gating weight is below this share is left out of the mix
+MIN_SHARE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -85,32 +87,29 @@ class SupervisorLog:
 
 
 class Supervisor:
-    def __init__(self, demo: Demonstration, planner: HittingPlanner, rest: np.ndarray, control_dt: float,
-                 params: SupervisorParams, strike_weights: np.ndarray | None = None):
+    def __init__(self, strikes: list[Strike], limits: tuple[np.ndarray, np.ndarray], rest: np.ndarray,
+                 control_dt: float, params: SupervisorParams):
+        """`strikes`: the library (one or more); `limits`: the joints' soft range (lower, upper) [rad]."""
         self.params = params
-        self.planner = planner
+        self.strikes = list(strikes)
         self.rest = np.asarray(rest, dtype=float)
-        self.q_min, self.q_max = planner.ik.lo, planner.ik.hi
+        self.q_min, self.q_max = limits
         self.dt = control_dt
         n = self.rest.size
-        strike = demo.segment("strike")
-        self.q_back = demo.q[strike.start]
-        self.q_hit_demo = demo.q[strike.stop - 1]
-        self.qd_hit_demo = demo.qd[strike.stop - 1]
-        self.primitive = DMP(n, formulation="kober2010_safe", n_weights=self.params.n_weights, amplitude="unit")
-        self.primitive.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike],
-                               demo.qdd[strike])
-        if strike_weights is not None:
-            # a learned shape (wam-tt learn) in place of the imitated one
-            StrikePrimitive(strike_weights).check_shape(n, self.params.n_weights)
-            self.primitive.weights = strike_weights
         self.log = SupervisorLog()
         self.stage = "await"
         self.plan: HittingPlan | None = None
         self._spline: _Spline | None = None
         self._strike_start = 0.0
         self._zero = np.zeros(n)
+        # the strikes (index, share) the current stroke is mixed from, fixed when the strike starts
+        self._mix: list[tuple[int, float]] = [(0, 1.0)]
         self._enter("await", 0.0)
+
+    @property
+    def primitive(self) -> DMP:
+        """The first strike's primitive (a library of one: the strike primitive)."""
+        return self.strikes[0].primitive
 
     # ------------------------------------------------------------------------------------------------ stages
     def _enter(self, stage: str, t: float) -> None:
@@ -165,12 +164,35 @@ class Supervisor:
         return self._spline(t)
 
     def can_strike(self, plan: HittingPlan) -> bool:
-        """Whether the demonstrated stroke, offset to this plan, starts inside the joint limits and at a speed
-        the arm can reach in its swing back (a plan far from the demonstration cannot be struck cleanly)."""
-        dg, dgd = plan.q - self.q_hit_demo, plan.qd - self.qd_hit_demo
-        start = self.q_back + dg - dgd * self.params.strike_time
+        """Whether the demonstrated stroke (the plan's mix of strikes), offset to this plan, starts inside the
+        joint limits and at a speed the arm can reach in its swing back (a plan far from the demonstration
+        cannot be struck cleanly)."""
+        start, speed = self.offset_start(plan, clip=False)
         return bool(np.all(start >= self.q_min) and np.all(start <= self.q_max)
-                    and np.max(np.abs(dgd)) <= self.params.max_start_speed)
+                    and np.max(np.abs(speed)) <= self.params.max_start_speed)
+
+    def mix_of(self, plan: HittingPlan) -> list[tuple[int, float]]:
+        """The strikes a plan is struck with and their shares (summing to 1): its gating weights, or the first."""
+        if plan.weights is None:
+            return [(0, 1.0)]
+        w = np.asarray(plan.weights, float)
+        active = [(i, float(v)) for i, v in enumerate(w) if v > MIN_SHARE]
+        total = sum(v for _, v in active)
+        return [(i, v / total) for i, v in active]
+
+    def offset_start(self, plan: HittingPlan, clip: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The strike's start posture and velocity for this plan: each strike's offset start, mixed."""
+        mix = self.mix_of(plan)
+        T = self.params.strike_time
+        if len(mix) == 1:
+            q, qd = self.strikes[mix[0][0]].start_offset(plan.q, plan.qd, T)
+            return (np.clip(q, self.q_min, self.q_max) if clip else q), qd
+        q, qd = np.zeros_like(self.rest), np.zeros_like(self.rest)
+        for i, share in mix:
+            qi, qdi = self.strikes[i].start_offset(plan.q, plan.qd, T)
+            q += share * (np.clip(qi, self.q_min, self.q_max) if clip else qi)
+            qd += share * qdi
+        return q, qd
 
     def _within_limits(self, q, qd, qdd):
         """The swing back ends moving, and a quintic that ends moving can overshoot: hold a joint at its soft
@@ -191,15 +213,10 @@ class Supervisor:
         return float(np.clip(min(self.params.follow_through_time, limit.min()), 0.05, self.params.follow_through_time))
 
     def _back_state(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Where the swing back must end for the strike to be the demonstrated one, offset to the plan.
-
-        For the hitting primitive, y(t) + Δg − Δġ (T − t) solves the same equation as y(t) with the goal and
-        goal velocity moved by Δg and Δġ (the moving target moves with it): the acceleration profile is the
-        demonstration's whatever the plan. So the strike starts at q_back + Δg − Δġ T moving at Δġ.
-        """
-        dg, dgd = plan.q - self.q_hit_demo, plan.qd - self.qd_hit_demo
-        q = np.clip(self.q_back + dg - dgd * self.params.strike_time, self.q_min, self.q_max)
-        return q, dgd, self._zero
+        """Where the swing back must end for the strike to be the demonstrated one, offset to the plan
+        (`Strike.start_offset`, mixed over the plan's strikes)."""
+        q, qd = self.offset_start(plan, clip=True)
+        return q, qd, self._zero
 
     def _adopt(self, plan: HittingPlan, t: float) -> None:
         """Take a new plan, unless the hit it replaces is too close to change course."""
@@ -214,23 +231,36 @@ class Supervisor:
         plan = self.plan
         self._strike_start = t
         self._goal, self._goal_velocity = plan.q.copy(), plan.qd.copy()
-        self.primitive.configure(start=q, start_velocity=qd, goal=plan.q, goal_velocity=plan.qd,
-                                 duration=max(plan.time - t, self.params.min_strike_time * 0.5))
-        self.primitive.reset()
+        self._mix = self.mix_of(plan)
+        for i, _ in self._mix:
+            primitive = self.strikes[i].primitive
+            primitive.configure(start=q, start_velocity=qd, goal=plan.q, goal_velocity=plan.qd,
+                                duration=max(plan.time - t, self.params.min_strike_time * 0.5))
+            primitive.reset()
         self._enter("strike", t)
 
     def _strike_step(self, t, plan):
         p = self.params
+        primitives = [self.strikes[i].primitive for i, _ in self._mix]
         if (plan is not None and plan is not self.plan and self.plan.time - t > p.freeze_before_hit
                 and plan.time - t > p.freeze_before_hit):
             self._adopt(plan, t)
-            self.primitive.configure(duration=self.plan.time - self._strike_start)
+            for primitive in primitives:
+                primitive.configure(duration=self.plan.time - self._strike_start)
         if self.plan.time - t > p.freeze_before_hit:
             k = min(self.dt / p.goal_filter_time, 1.0)
             self._goal += k * (self.plan.q - self._goal)
             self._goal_velocity += k * (self.plan.qd - self._goal_velocity)
-            self.primitive.configure(goal=self._goal, goal_velocity=self._goal_velocity)
-        y, yd, ydd = self.primitive.step(self.dt)
+            for primitive in primitives:
+                primitive.configure(goal=self._goal, goal_velocity=self._goal_velocity)
+        if len(primitives) == 1:
+            y, yd, ydd = primitives[0].step(self.dt)
+        else:
+            # every strike starts where the stroke is and ends at the same goal: their mix does too
+            y, yd, ydd = (np.zeros_like(self.rest) for _ in range(3))
+            for primitive, (_, share) in zip(primitives, self._mix):
+                yi, ydi, yddi = primitive.step(self.dt)
+                y, yd, ydd = y + share * yi, yd + share * ydi, ydd + share * yddi
         if t + self.dt >= self.plan.time - 1e-9:
             # (y, yd, ydd) is the primitive's state at t: the spline that continues from it starts at t
             duration = self._follow_through_time(y, yd)
