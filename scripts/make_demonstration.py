@@ -41,31 +41,44 @@ def nominal_ball(cfg: Config, source: str) -> tuple[np.ndarray, np.ndarray, np.n
         (launcher.spin_min, launcher.spin_max)))
 
 
-def make(cfg: Config, source: str = "launcher", backswing: np.ndarray = BACKSWING) -> Demonstration:
+def make(cfg: Config, source: str = "launcher", backswing: np.ndarray = BACKSWING,
+         preferred: np.ndarray | None = None, back_at_rest: bool = False) -> Demonstration:
+    """`preferred`: the posture the teacher's IK starts from and leans to (default: rest); another arm
+    configuration (a backhand: the elbow on the other side) comes from another preferred posture.
+    `back_at_rest`: the strike starts from the rest posture (no swing back), as every strike of a library
+    whose robot waits in a ready posture, and must strike from it when a ball leaves no time to swing back."""
     model = ballistics.from_config(cfg)
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
     rest = np.array(cfg.robot.rest_posture)
-    ik = RacketIK(robot, preferred=rest)
+    lean = rest if preferred is None else np.asarray(preferred, float)
+    ik = RacketIK(robot, preferred=lean)
     params = HittingParams.from_config(cfg.strategy)
     crossing = ballistics.plane_crossing(*nominal_ball(cfg, source), model, plane_y=params.plane_y)
     if crossing is None:
         raise SystemExit("the nominal launcher ball does not reach the hitting plane")
     planner = HittingPlanner(params, model, ik, cfg.table.net_height,
                              racket_half_thickness=cfg.racket.thickness / 2)
-    plan = planner.plan(0.0, crossing.time, crossing.position, crossing.velocity, crossing.spin, rest)
+    plan = planner.plan(0.0, crossing.time, crossing.position, crossing.velocity, crossing.spin, lean)
     if plan is None:
         raise SystemExit("no feasible hit for the nominal ball")
-    back = ik.solve(plan.ball_pos + backswing, plan.normal, plan.q)
-    if not back.converged:
-        raise SystemExit("swing-back posture unreachable")
+    if back_at_rest:
+        q_back = rest
+    else:
+        back = ik.solve(plan.ball_pos + backswing, plan.normal, plan.q)
+        if not back.converged:
+            raise SystemExit("swing-back posture unreachable")
+        q_back = back.q
     follow = plan.q + plan.qd * DURATIONS[2] / 2   # decelerating to rest: half the distance at constant speed
     rate = cfg.robot.control_rate
-    t, q, qd, qdd, bounds = scripted_forehand(rest, back.q, plan.q, plan.qd, follow, DURATIONS, rate)
+    t, q, qd, qdd, bounds = scripted_forehand(rest, q_back, plan.q, plan.qd, follow, DURATIONS, rate)
+    robot_side = [b for b in crossing.bounces if b.position[1] < 0]
     return Demonstration(t=t, q=q, qd=qd, qdd=qdd, phase_times=bounds, hit_time=float(bounds[2]),
-                         hit_racket_pos=plan.ball_pos, hit_racket_normal=plan.normal, hit_racket_vel=plan.racket_vel)
+                         hit_racket_pos=plan.ball_pos, hit_racket_normal=plan.normal, hit_racket_vel=plan.racket_vel,
+                         hit_ball_vel=crossing.velocity,
+                         hit_after_bounce=float(crossing.time - robot_side[-1].time) if robot_side else 0.0)
 
 
-def plot(demo: Demonstration, path: Path) -> None:
+def plot(demo: Demonstration, path: Path, title: str = "Scripted forehand demonstration") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -82,7 +95,7 @@ def plot(demo: Demonstration, path: Path) -> None:
         ax.axvline(demo.hit_time, color="r", lw=1)
     axes[0].legend([f"j{i + 1}" for i in range(demo.q.shape[1])], ncol=7, fontsize=7, loc="lower right")
     axes[-1].set_xlabel("t [s] (red: the hit)")
-    fig.suptitle("Scripted forehand demonstration")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -97,10 +110,21 @@ def main() -> None:
                         help="the ball demonstrated on: launcher box centre or median real serve")
     parser.add_argument("--backswing", type=float, nargs=3, default=tuple(BACKSWING),
                         help="racket offset of the swing-back posture from the hitting point [m]")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="a configuration key, as for wam-tt (the launcher box's centre is the nominal ball, "
+                             "strategy.plane_y where it is hit)")
+    parser.add_argument("--preferred", type=float, nargs=7, default=None, metavar="Q",
+                        help="joint posture the teacher's IK starts from and leans to [rad] (default: the rest "
+                             "posture; a backhand needs the elbow on the other side)")
+    parser.add_argument("--back-at-rest", action="store_true",
+                        help="the strike starts from the rest posture: no swing back (a strike library's "
+                             "ready posture)")
+    parser.add_argument("--title", default="Scripted forehand demonstration", help="the figure's title")
     args = parser.parse_args()
-    demo = make(load(args.config), args.nominal, np.array(args.backswing))
+    demo = make(load(args.config, args.overrides), args.nominal, np.array(args.backswing), args.preferred,
+                args.back_at_rest)
     demo.save(args.out)
-    plot(demo, args.figure)
+    plot(demo, args.figure, args.title)
     i = demo.hit_index
     print(f"wrote {args.out} ({len(demo.t)} samples at {1 / (demo.t[1] - demo.t[0]):.0f} Hz, {demo.t[-1]:.2f} s)")
     print(f"hit at t = {demo.hit_time:.3f} s, ball at {np.round(demo.hit_racket_pos, 3)} m, racket "

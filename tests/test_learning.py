@@ -261,7 +261,8 @@ def test_learning_settings_hold_the_demonstration_content(tmp_path):
 
     cfg = load()
     shipped = episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model)
-    fields = {f.name: getattr(shipped, f.name) for f in dataclasses.fields(shipped)}
+    fields = {f.name: getattr(shipped, f.name) for f in dataclasses.fields(shipped)
+              if getattr(shipped, f.name) is not None}
     paths = []
     for name, scale in (("a.npz", 1.0), ("b.npz", 1.01)):
         np.savez(tmp_path / name, **{**fields, "hit_racket_vel": fields["hit_racket_vel"] * scale})

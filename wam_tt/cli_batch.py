@@ -152,6 +152,8 @@ def learn_command(
         "--exploration", help="Exploration std of the shape weights / each DoF's weight RMS.")] = 0.3,
     meta: Annotated[bool, typer.Option(
         "--meta", help="Also learn the strike duration and the landing target.")] = False,
+    gating: Annotated[bool, typer.Option(
+        "--gating", help="Learn the strike library's gating (episodic NAC) instead of the strike.")] = False,
     fixed_trials: Annotated[bool, typer.Option(
         "--fixed-trials", help="Every rollout plays the same trials (else those of its iteration).")] = False,
     n_best: Annotated[int, typer.Option("--n-best", help="Best rollouts PoWER's average keeps.")] = 10,
@@ -168,7 +170,8 @@ def learn_command(
     set_: SetOpt = None,
     ball_states: BallStatesOpt = None,
 ) -> None:
-    """Improve the strike primitive by PoWER; checkpoints in DIR, then a held-out check (summary.json)."""
+    """Improve the strike primitive by PoWER (or with --gating the strike library's gating by episodic NAC);
+    checkpoints in DIR, then a held-out check (summary.json)."""
     warn_above_cores(workers)
     import numpy as np
 
@@ -177,7 +180,8 @@ def learn_command(
     try:
         spec = learning.make_learn_spec(scenario, seed, config, set_, ball_states, primitive, rollouts=rollouts,
                                         batch=batch, trials_per_rollout=trials_per_rollout, heldout=heldout,
-                                        exploration=exploration, meta=meta, fixed_trials=fixed_trials,
+                                        exploration=exploration, meta=meta, gating=gating,
+                                        fixed_trials=fixed_trials,
                                         n_best=n_best, variance_decay=variance_decay)
         # the most trials run at once: an iteration's rollouts, or a chunk of the held-out check
         engine = evaluation.make_backend(backend, workers, address,
@@ -214,10 +218,17 @@ def _print_learning(s: dict, spec: Any, resumed_from: int, elapsed_s: float, eng
     rate = evaluation.format_rate
     typer.echo(f"{s['rollouts']} rollouts x {spec.trials_per_rollout} trials ({resumed_from} resumed) "
                f"in {elapsed_s:.1f} s on {engine.name} x{engine.workers}")
-    for name, key in (("imitation only", "heldout_before"), ("learned", "heldout_after")):
-        typer.echo(f"  held out ({s['heldout_trials']} trials), {name:14s} return rate "
-                   f"{rate(s[key]['return_rate'])}, mean return {s[key]['mean_return']:.3f}; of the "
-                   f"{s[key]['playable']} playable {rate(s[key]['return_rate_of_playable'])}")
+    start = "initial gating" if s.get("gating") else "imitation only"
+    for name, key in ((start, "heldout_before"), ("nearest", "heldout_nearest"), ("learned", "heldout_after")):
+        if key in s:
+            typer.echo(f"  held out ({s['heldout_trials']} trials), {name:14s} return rate "
+                       f"{rate(s[key]['return_rate'])}, mean return {s[key]['mean_return']:.3f}; of the "
+                       f"{s[key]['playable']} playable {rate(s[key]['return_rate_of_playable'])}")
     typer.echo(f"  gain {s['heldout_gain_points']:+.1f} points ({s['heldout_returned_only_after']} trials "
                f"returned only after learning, {s['heldout_returned_only_before']} only before)")
-    typer.echo(f"wrote {out} (primitive: {out / learning.PRIMITIVE_FILE})")
+    if "heldout_gain_over_nearest_points" in s:
+        typer.echo(f"  over the nearest demonstration {s['heldout_gain_over_nearest_points']:+.1f} points "
+                   f"({s['heldout_returned_only_learned_not_nearest']} trials returned only by the learned "
+                   f"gating, {s['heldout_returned_only_nearest_not_learned']} only by the nearest)")
+    written = learning.GATING_FILE if s.get("gating") else learning.PRIMITIVE_FILE
+    typer.echo(f"wrote {out} ({'gating' if s.get('gating') else 'primitive'}: {out / written})")

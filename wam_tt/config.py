@@ -222,6 +222,9 @@ class StrategyConfig:
                                                 doc="chosen hitting: candidate points where the ball crosses y "
                                                     "from the first to the second value [m]")
     hitting_step: float = _spec(0.1, lo=0.01, hi=1.0, doc="chosen hitting: spacing of the candidates along y [m]")
+    min_hit_height: float = _spec(0.1, lo=0.0, hi=1.0,
+                                  doc="chosen hitting: lowest ball centre above the table surface for a hit over "
+                                      "the table [m] (the racket's rim must clear it)")
     cost_time: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of a short preparation (time to the hit "
                                                 "under strike and swing back)")
     cost_range: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of the joints' closeness to their range")

@@ -417,7 +417,22 @@ class _HitMetrics:
             "net_before_hit": self.net_before_hit,
             "plans": len(brain.supervisor.log.plans),
             "stages": [s.name for s in brain.supervisor.log.stages],
+            **_stroke_choice(self.plan_at_hit or brain.supervisor.plan, brain),
         }
+
+
+def _stroke_choice(plan, brain: Brain) -> dict:
+    """Where the robot planned to hit, and the shares of the library's strikes it struck with (None: no plan,
+    or no strike started)."""
+    struck = any(s.name == "strike" for s in brain.supervisor.log.stages)
+    shares = None
+    if struck:
+        shares = [0.0] * len(brain.strikes)
+        for i, share in brain.supervisor.mix:
+            shares[i] = share
+    return {"hit_point": plan.ball_pos.tolist() if plan is not None else None,
+            "hit_cost": plan.cost if plan is not None else None,
+            "strike_shares": shares}
 
 
 def _prediction_error(plan, verdict: Verdict, truth) -> float | None:

@@ -36,6 +36,7 @@ from wam_tt import config as config_mod
 from wam_tt import episode, installation
 from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import DirectoryBusy, DirectoryLock, atomic_write
+from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.strike_primitive import StrikePrimitive
 from wam_tt.world import truth as world_truth
 from wam_tt.world.judge import OUTCOMES
@@ -189,9 +190,19 @@ def digest(*arrays: Any) -> str:
 
 
 def input_digests(cfg: Config) -> dict[str, str]:
-    """Digests of the content of the files `cfg` names: the demonstration and the strike primitive (if set)."""
-    demo = episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model)
-    out = {"demonstration_sha256": digest(*(getattr(demo, f.name) for f in dataclasses.fields(demo)))}
+    """Digests of the content of the files `cfg` names: the demonstration, the strike library's demonstrations,
+    the strike primitive and the gating (those set)."""
+    def of_demo(demo) -> str:
+        # a field a demonstration leaves unset (an older file) adds nothing: its digest stays what it was
+        return digest(*(v for f in dataclasses.fields(demo) if (v := getattr(demo, f.name)) is not None))
+
+    out = {"demonstration_sha256": of_demo(episode.load_demonstration(cfg.strategy.demonstration,
+                                                                        cfg.robot.model))}
+    if cfg.strategy.library:
+        out["library_sha256"] = [of_demo(d) for d in episode.strike_library(cfg)]
+    if cfg.strategy.gating:
+        g = episode.configured_gating(cfg.strategy.gating)
+        out["gating_sha256"] = digest(g.theta, g.centres, g.width)
     if cfg.strategy.primitive:
         p = episode.configured_primitive(cfg.strategy.primitive)
         out["primitive_sha256"] = digest(p.weights, np.nan if p.strike_time is None else p.strike_time,
@@ -236,14 +247,16 @@ def _json_default(value: Any) -> Any:
 
 
 def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, index: int, seed: int,
-            rrd: str | None = None, only_failures: bool = False, primitive: StrikePrimitive | None = None) -> dict:
+            rrd: str | None = None, only_failures: bool = False, primitive: StrikePrimitive | None = None,
+            gating: Gating | None = None) -> dict:
     """One trial as its trials.jsonl record, recorded to the Rerun file `rrd` if given (only when the ball was
     not returned, with `only_failures`), in the worker, so the episode never crosses processes; with the strike
-    `primitive` if given (a learning rollout). A crash inside a trial is recorded as `sim_error`, not fatal."""
+    `primitive` or the library's `gating` if given (a learning rollout). A crash inside a trial is recorded as
+    `sim_error`, not fatal."""
     wall0 = time.perf_counter()
     try:
         result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
-                                       keep_episode=rrd is not None, primitive=primitive)
+                                       keep_episode=rrd is not None, primitive=primitive, gating=gating)
         record = {"index": index, **result.to_json()}
     except (ConfigError, BallStateError):
         raise  # bad input, the same for every trial: stop the run
@@ -490,7 +503,8 @@ def _flat(d: dict, prefix: str = "") -> dict:
 def run_differences(spec: RunSpec, header: dict, cfg: Config) -> list[str]:
     """The keys in which a saved run differs from `spec` (trials aside: a run may be extended)."""
     mine = spec.header()
-    diffs = [k for k in ("scenario", "seed", "ball_states_sha256", "demonstration_sha256", "primitive_sha256")
+    diffs = [k for k in ("scenario", "seed", "ball_states_sha256", "demonstration_sha256", "primitive_sha256",
+                         "library_sha256", "gating_sha256")
              if header.get(k) != mine.get(k)]
     a, b = _flat(config_mod.to_dict(spec.cfg)), _flat(config_mod.to_dict(cfg))
     diffs += [k for k in a if a[k] != b.get(k)]

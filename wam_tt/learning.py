@@ -28,6 +28,7 @@ through the others; the two sets share no serve.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -42,12 +43,18 @@ from wam_tt import belief, episode, evaluation
 from wam_tt import config as config_mod
 from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import atomic_write
+from wam_tt.primitives.nac import EpisodicNAC
 from wam_tt.primitives.power import PoWER
 from wam_tt.strategy.brain import Brain
+from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.strike_primitive import PrimitiveError, StrikePrimitive, load_primitive
 from wam_tt.world.launcher import BallState, BallStateError
 
 CHECKPOINT_FILE, ROLLOUTS_FILE, PRIMITIVE_FILE = "checkpoint.npz", "rollouts.jsonl", "primitive.npz"
+GATING_FILE = "gating.npz"
+#: the nearest-demonstration choice the learned gating is compared with: the initial gating made this sharp is
+#: one-hot on the strike whose demonstrated ball is nearest (its basis functions fall with the distance)
+NEAREST_SHARPNESS = 1e4
 SETTINGS_FILE, CONFIG_FILE, SUMMARY_FILE = "learn.json", "config.toml", "summary.json"
 HELDOUT_FILE, CURVE_FILE = "heldout.jsonl", "learning_curve.png"
 HELDOUT_CHUNK = 20   # held-out trials run at once (at least): the progress bar moves per chunk
@@ -98,6 +105,7 @@ class LearnSpec:
     heldout: int = 200
     exploration: float = 0.3      # σ of the shape weights / RMS of each DoF's imitated weights
     meta: bool = False            # also learn the strike duration and the landing target
+    gating: bool = False          # learn the strike library's gating (episodic NAC) instead of the strike
     fixed_trials: bool = False    # every rollout plays the same trials (PEGASUS), not only those of an iteration
     n_best: int = 10
     variance_decay: float = 1.0
@@ -109,8 +117,8 @@ class LearnSpec:
     def settings(self) -> dict:
         """The run's settings as saved in learn.json (the config goes to config.toml)."""
         head = {k: getattr(self, k) for k in ("scenario", "seed", "rollouts", "batch", "trials_per_rollout",
-                                              "heldout", "exploration", "meta", "fixed_trials", "n_best",
-                                              "variance_decay")}
+                                              "heldout", "exploration", "meta", "gating", "fixed_trials",
+                                              "n_best", "variance_decay")}
         if self.initial is not None:
             head["initial"] = self.initial_source or ""
             head["initial_sha256"] = evaluation.digest(self.initial.weights)
@@ -159,6 +167,8 @@ def make_learn_spec(scenario: str, seed: int, config_file: Path | list[Path] | N
         raise LearnError(f"--variance-decay must lie in (0, 1], got {settings['variance_decay']}")
     if run.cfg.strategy.primitive:
         raise LearnError("learning starts from --primitive FILE, not from strategy.primitive")
+    if settings.get("gating"):
+        run = _gating_run(run, primitive_file, settings)
     initial = None
     if primitive_file is not None:
         try:
@@ -173,6 +183,21 @@ def make_learn_spec(scenario: str, seed: int, config_file: Path | list[Path] | N
         raise LearnError(f"--heldout {spec.heldout} leaves too few of the {len(spec.ball_states)} ball states "
                          "to learn on (at most half may be held out)")
     return spec
+
+
+def _gating_run(run: evaluation.RunSpec, primitive_file: Path | None, settings: dict) -> evaluation.RunSpec:
+    """The run of a gating learner: a library to mix (the mixture is what is learned, so `selection` is set to
+    it) and nothing of the strike learner's own settings."""
+    s = run.cfg.strategy
+    if len(s.library) < 2:
+        raise LearnError(f"--gating mixes the strike library: strategy.library holds {len(s.library)} "
+                         "demonstration(s), at least 2 are needed")
+    if primitive_file is not None or settings.get("meta"):
+        raise LearnError("--gating learns the mixture's gating: --primitive and --meta belong to the strike learner")
+    if s.gating:
+        raise LearnError("learning starts from the initial gating, not from strategy.gating")
+    cfg = run.cfg.replace(strategy=dataclasses.replace(s, selection="mixture"))
+    return dataclasses.replace(run, cfg=cfg)
 
 
 def imitated_primitive(cfg: Config) -> StrikePrimitive:
@@ -198,6 +223,16 @@ class Parameters:
             std = np.concatenate([std, [STRIKE_TIME_STD, TARGET_STD, TARGET_STD]])
         self.theta0, self.variance = theta, std**2
 
+    name = "primitive"
+    file = PRIMITIVE_FILE
+
+    def item(self, index: int, seed: int, theta: np.ndarray) -> tuple:
+        """A trial of the backends with this θ: (index, seed, rrd, only_failures, primitive)."""
+        return (index, seed, None, False, self.primitive(theta))
+
+    def save(self, theta: np.ndarray, path: Path, **provenance) -> None:
+        self.primitive(theta).save(path, **provenance)
+
     def primitive(self, theta: np.ndarray) -> StrikePrimitive:
         n = self.shape[0] * self.shape[1]
         weights = np.asarray(theta[:n]).reshape(self.shape)
@@ -206,6 +241,46 @@ class Parameters:
         strike_time, tx, ty = theta[n:n + 3]
         return StrikePrimitive(weights, float(np.clip(strike_time, *STRIKE_TIME_RANGE)),
                                (float(np.clip(tx, *TARGET_X_RANGE)), float(np.clip(ty, *TARGET_Y_RANGE))))
+
+
+class GatingParameters:
+    """θ of the gating learner: the gating's Θ (strikes x basis functions) as a flat vector, one block per
+    strike (the credit of eq. 9 goes block by block). Exploration σ: `exploration` times the initial Θ's
+    sharpness."""
+
+    name = "gating"
+    file = GATING_FILE
+
+    def __init__(self, start: Gating, exploration: float):
+        self.start = start
+        self.theta0 = start.theta.ravel().copy()
+        self.blocks = start.n_strikes
+        self.sigma = exploration * max(float(np.max(np.abs(start.theta))), 1.0)
+
+    def gating(self, theta: np.ndarray) -> Gating:
+        return self.start.with_theta(theta)
+
+    def item(self, index: int, seed: int, theta: np.ndarray) -> tuple:
+        return (index, seed, None, False, None, self.gating(theta))
+
+    def save(self, theta: np.ndarray, path: Path, **provenance) -> None:
+        self.gating(theta).save(path, **provenance)
+
+
+def initial_gating(cfg: Config) -> Gating:
+    """The gating the learner starts from: a soft choice of the nearest demonstration."""
+    brain = Brain(belief.of(cfg), episode.strike_library(cfg))
+    return brain.selector.gating
+
+
+def credits(records: list[dict], n_strikes: int) -> np.ndarray:
+    """Each strike's share of the rollout's return (eq. 9): the mean over its trials of the trial return times
+    the share of the strike in the stroke (a trial without a stroke credits none)."""
+    out = np.zeros(n_strikes)
+    for rec in records:
+        if rec.get("strike_shares"):
+            out += trial_return(rec) * np.asarray(rec["strike_shares"], float)
+    return out / max(len(records), 1)
 
 
 @dataclass
@@ -232,10 +307,7 @@ def learn(spec: LearnSpec, out: Path, backend, resume: bool = False,
 
 def _learn(spec: LearnSpec, out: Path, backend, resume: bool,
            on_progress: Callable[[str, int, int, list[dict]], None] | None) -> LearnOutcome:
-    start = spec.initial or imitated_primitive(spec.cfg)
-    params = Parameters(start, spec.cfg, spec.meta, spec.exploration)
-    power = PoWER(params.theta0, params.variance, n_best=spec.n_best, variance_decay=spec.variance_decay,
-                  rng=np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(0x90E5,))))
+    params, power = _learner(spec)
     rollouts, write_settings = _prepare_output(out, spec, resume, power)
     resumed_from = len(rollouts)
     try:
@@ -262,6 +334,18 @@ def _learn(spec: LearnSpec, out: Path, backend, resume: bool,
     return LearnOutcome(summary=summary, interrupted=interrupted, resumed_from=resumed_from, rollouts=rollouts)
 
 
+def _learner(spec: LearnSpec):
+    """The parameters and the learner of the run: PoWER on the strike, or episodic NAC on the gating."""
+    rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(0x90E5,)))
+    if spec.gating:
+        params = GatingParameters(initial_gating(spec.cfg), spec.exploration)
+        return params, EpisodicNAC(params.theta0, params.sigma, batch=spec.batch, blocks=params.blocks, rng=rng)
+    start = spec.initial or imitated_primitive(spec.cfg)
+    params = Parameters(start, spec.cfg, spec.meta, spec.exploration)
+    return params, PoWER(params.theta0, params.variance, n_best=spec.n_best, variance_decay=spec.variance_decay,
+                         rng=rng)
+
+
 def _run_items(spec: LearnSpec, backend, items: list[tuple]) -> dict[int, dict]:
     records = {}
     for batch in backend.run(spec.run_spec(len(items)), items):
@@ -279,14 +363,14 @@ def _iteration(spec: LearnSpec, params: Parameters, power: PoWER, backend, done:
     # k balls, so that their returns differ by their parameters and not by the balls they drew
     first = 0 if spec.fixed_trials else iteration * k
     seeds = [spec.learning_seed(first + t) for t in range(k)]
-    items = [((done + r) * k + t, seeds[t], None, False, params.primitive(theta))
-             for r, theta in enumerate(thetas) for t in range(k)]
+    items = [params.item((done + r) * k + t, seeds[t], theta) for r, theta in enumerate(thetas) for t in range(k)]
     records = _run_items(spec, backend, items)
     rows = []
     for r, theta in enumerate(thetas):
         trials = [records[(done + r) * k + t] for t in range(k)]
         value = float(np.mean([trial_return(rec) for rec in trials]))
-        power.tell(theta, value)
+        credit = credits(trials, params.blocks) if spec.gating else None
+        power.tell(theta, credit if spec.gating else value)
         row = {"rollout": done + r, "iteration": iteration, "return": value,
                "returned": sum(bool(rec["returned"]) for rec in trials),
                "hit": sum(bool(rec["hit"]) for rec in trials),
@@ -294,16 +378,22 @@ def _iteration(spec: LearnSpec, params: Parameters, power: PoWER, backend, done:
         if spec.meta:
             p = params.primitive(theta)
             row["strike_time"], row["target"] = p.strike_time, list(p.target)
+        if spec.gating:
+            row["credits"] = credit.tolist()
         rows.append(row)
     return rows
 
 
 def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.ndarray, backend,
                    rollouts: list[dict], on_progress) -> dict:
-    """The imitation-only (starting) and the learned primitive on the same held-out trials, in one run."""
-    before, after = params.primitive(params.theta0), params.primitive(theta)
-    items = [(which * spec.heldout + i, spec.heldout_seed(i), None, False, primitive)
-             for which, primitive in enumerate((before, after)) for i in range(spec.heldout)]
+    """The starting and the learned parameters on the same held-out trials, in one run (and for the gating,
+    the nearest-demonstration choice too)."""
+    compared = [("before", params.theta0), ("after", theta)]
+    if spec.gating:
+        nearest = Gating.initial(list(params.start.centres), sharpness=NEAREST_SHARPNESS)
+        compared.append(("nearest", nearest.theta.ravel()))
+    items = [params.item(which * spec.heldout + i, spec.heldout_seed(i), th)
+             for which, (_, th) in enumerate(compared) for i in range(spec.heldout)]
     records: dict[int, dict] = {}
     chunk = max(spec.batch * spec.trials_per_rollout, HELDOUT_CHUNK)
     for lo in range(0, len(items), chunk):
@@ -311,12 +401,13 @@ def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.nda
         if on_progress:
             on_progress("heldout", len(records), len(items), rollouts)
     results = {name: [records[which * spec.heldout + i] for i in range(spec.heldout)]
-               for which, name in enumerate(("before", "after"))}
-    lines = [json.dumps({"primitive": name, **rec}) for name, recs in results.items() for rec in recs]
+               for which, (name, _) in enumerate(compared)}
+    lines = [json.dumps({params.name: name, **rec}) for name, recs in results.items() for rec in recs]
     atomic_write(out / HELDOUT_FILE, "\n".join(lines) + "\n")
     summary = _summary(spec, rollouts, results)
     atomic_write(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
-    write_learning_curve(out / CURVE_FILE, rollouts, summary, title=f"{spec.scenario}, seed {spec.seed}")
+    learner = "episodic NAC on the gating" if spec.gating else "PoWER on the strike primitive"
+    write_learning_curve(out / CURVE_FILE, rollouts, summary, title=f"{learner}: {spec.scenario}, seed {spec.seed}")
     return summary
 
 
@@ -330,9 +421,22 @@ def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict
                 "return_rate_of_playable": s["return_rate_of_playable"]}
 
     before, after = rates(heldout["before"]), rates(heldout["after"])
-    # paired: the same trials with both primitives
-    gained = sum(a["returned"] and not b["returned"] for b, a in zip(heldout["before"], heldout["after"], strict=True))
-    lost = sum(b["returned"] and not a["returned"] for b, a in zip(heldout["before"], heldout["after"], strict=True))
+
+    def paired(first: list[dict], second: list[dict]) -> tuple[int, int]:
+        """(returned only by the second, only by the first) of the same trials."""
+        return (sum(b["returned"] and not a["returned"] for a, b in zip(first, second, strict=True)),
+                sum(a["returned"] and not b["returned"] for a, b in zip(first, second, strict=True)))
+
+    gained, lost = paired(heldout["before"], heldout["after"])
+    extra = {}
+    if "nearest" in heldout:
+        nearest = rates(heldout["nearest"])
+        over, under = paired(heldout["nearest"], heldout["after"])
+        extra = {"heldout_return_rate_nearest": nearest["return_rate"]["value"], "heldout_nearest": nearest,
+                 "heldout_gain_over_nearest_points": 100.0 * (after["return_rate"]["value"]
+                                                             - nearest["return_rate"]["value"]),
+                 "heldout_returned_only_learned_not_nearest": over,
+                 "heldout_returned_only_nearest_not_learned": under}
     return {
         "rollouts": len(rollouts),
         "trials_per_rollout": spec.trials_per_rollout,
@@ -347,9 +451,11 @@ def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict
         "heldout_after": after,
         "learning_curve": {"rollout": [r["rollout"] for r in rollouts], "return": [r["return"] for r in rollouts],
                            "returned_fraction": [r["returned"] / r["trials"] for r in rollouts]},
+        **extra,
         "scenario": spec.scenario,
         "seed": spec.seed,
         "meta": spec.meta,
+        "gating": spec.gating,
     }
 
 
@@ -411,8 +517,7 @@ def _checkpoint(out: Path, spec: LearnSpec, params: Parameters, power: PoWER, ro
     state = io.BytesIO()
     np.savez(state, done=len(rollouts), **power.state())
     atomic_write(out / CHECKPOINT_FILE, state.getvalue())
-    params.primitive(power.theta).save(out / PRIMITIVE_FILE, rollouts=len(rollouts), seed=spec.seed,
-                                       scenario=spec.scenario)
+    params.save(power.theta, out / params.file, rollouts=len(rollouts), seed=spec.seed, scenario=spec.scenario)
 
 
 def iteration_curve(rollouts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -439,15 +544,18 @@ def write_learning_curve(path: Path, rollouts: list[dict], summary: dict | None 
     ax.plot(ends, rate, "s-", label="their return rate (ball returned)")
     if summary:
         x = ends[-1] if len(ends) else 0
-        for key, marker, name in (("heldout_return_rate_before", "v", "imitation only"),
-                                  ("heldout_return_rate_after", "^", "learned")):
-            ax.plot([x], [summary[key]], marker, markersize=11, linestyle="none",
-                    label=f"held out, {name}: {summary[key]:.1%} of {summary['heldout_trials']}")
+        start = "initial gating" if summary.get("gating") else "imitation only"
+        for key, marker, name in (("heldout_return_rate_before", "v", start),
+                                  ("heldout_return_rate_after", "^", "learned"),
+                                  ("heldout_return_rate_nearest", "D", "nearest demonstration")):
+            if key in summary:
+                ax.plot([x], [summary[key]], marker, markersize=11, linestyle="none",
+                        label=f"held out, {name}: {summary[key]:.1%} of {summary['heldout_trials']}")
     ax.set_xlabel("rollouts")
     ax.set_ylim(0, 1.05)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"PoWER on the strike primitive{': ' + title if title else ''}")
+    ax.set_title(title or "PoWER on the strike primitive")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     evaluation.save_figure(fig, path)

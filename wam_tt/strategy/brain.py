@@ -212,6 +212,17 @@ class Brain:
                 return None
         return None
 
+    def _may_hit_at(self, ball: np.ndarray, robot_side: list[float]) -> bool:
+        """Whether a chosen hitting point is a legal and safe one: past the bounce on the robot's half (before it
+        the hit is a volley; a plane behind the table is always past it, and a ball that does not bounce
+        before it is long), and over the table high enough that the racket does not meet the table."""
+        if not robot_side:
+            return False
+        table = self.belief.table
+        over = abs(ball[0]) < table.width / 2 + self.belief.racket.radius and ball[1] > -table.length / 2 - \
+            self.belief.racket.radius
+        return not over or ball[2] - table.height >= self.belief.strategy.min_hit_height
+
     def _may_rechoose(self) -> bool:
         return self.belief.strategy.hitting == "chosen" and self.supervisor.stage in ("await", "swing_back")
 
@@ -240,6 +251,8 @@ class Brain:
         # on the server's half first)
         robot_side = [y for y in pred.bounce_y if y < 0]
         if len(robot_side) > 1:
+            return None, False
+        if self.belief.strategy.hitting == "chosen" and not self._may_hit_at(pred.position, robot_side):
             return None, False
         # right after a bounce the filter is unsure for a few frames: once there is a plan, keep it until the
         # prediction is trustworthy again (or at least as sure as the one the plan came from), rather than

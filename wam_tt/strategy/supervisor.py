@@ -107,6 +107,11 @@ class Supervisor:
         self._enter("await", 0.0)
 
     @property
+    def mix(self) -> list[tuple[int, float]]:
+        """(strike index, share) of the last stroke started (the first strike before any)."""
+        return list(self._mix)
+
+    @property
     def primitive(self) -> DMP:
         """The first strike's primitive (a library of one: the strike primitive)."""
         return self.strikes[0].primitive
