@@ -181,3 +181,34 @@ def test_in_mujoco_a_serve_teaches_the_drawn_table_friction(serves):
         belief_err.append(abs(_robot_half_bounce_predicted(believer.filter) - second))
     assert len(seeds) == 3
     assert np.mean(learned_err) < np.mean(belief_err)
+
+
+def test_the_first_bounce_tells_the_table_restitution(serves):
+    """A brain that believes the ITTF table (e 0.88) meets serves on the measured table they came from (e 0.97,
+    the analytic model's flights): after the server-side bounce the filter's restitution is within 0.03 of the
+    truth on nearly every serve, and where it predicts the ball after its bounce on the robot's half (its height
+    where it crosses y = -1.3 m, where it is hit) is at least twice as good (median) as with the belief."""
+    believed = config.load([ROOT / "configs" / "ideal.toml"], ["table.cor=0.88", "table.friction=0.1"])
+    truth = dataclasses.replace(ballistics.from_config(belief.of(believed)), table_cor=0.97)
+    near, learned_err, belief_err, n = 0, [], [], 0
+
+    def height_error(filt, traj):
+        c = ballistics.plane_crossing(filt.position, filt.velocity, filt.spin, filt.model, plane_y=-1.3)
+        true = ballistics.plane_crossing(traj.positions[0], traj.velocities[0], state.spin, truth, plane_y=-1.3)
+        return abs(c.position[2] - true.position[2])
+
+    for i, state in enumerate(serves[:30]):
+        traj = ballistics.propagate(state.pos, state.vel, state.spin, 1.2, truth, dt=1.0 / RATE)
+        if len(traj.bounces) != 2 or not traj.bounces[1].position[1] > -1.3:
+            continue
+        n += 1
+        until = traj.bounces[0].time + 0.12
+        learner, believer = _filter(believed, True), _filter(believed, False)
+        _feed(learner, traj, until, i)
+        _feed(believer, traj, until, i)
+        near += abs(learner.model.table_cor - 0.97) < 0.03
+        learned_err.append(height_error(learner, traj))
+        belief_err.append(height_error(believer, traj))
+    assert n >= 20
+    assert near >= 0.9 * n
+    assert np.median(learned_err) < 0.5 * np.median(belief_err)

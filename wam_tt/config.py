@@ -233,6 +233,11 @@ class StrategyConfig:
                                                  "200 rad/s^2)")
     cost_torque: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of the hitting torque (of the limits)")
     cost_racket: float = _spec(0.5, lo=0.0, doc="hitting cost: weight of the racket speed (of its limit)")
+    cost_bounce: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of a hit too soon after the bounce to be "
+                                                  "corrected for it")
+    correction_time: float = _spec(0.2, lo=0.0, lo_open=True, hi=2.0,
+                                   doc="hitting cost: time after the bounce that a hit needs for the prediction "
+                                       "and the stroke to correct for the bounce [s]")
     cost_fallback: float = _spec(0.5, lo=0.0, doc="hitting cost: added for a fallback shot (longer flight, "
                                                     "centre target)")
 

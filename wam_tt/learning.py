@@ -52,9 +52,6 @@ from wam_tt.world.launcher import BallState, BallStateError
 
 CHECKPOINT_FILE, ROLLOUTS_FILE, PRIMITIVE_FILE = "checkpoint.npz", "rollouts.jsonl", "primitive.npz"
 GATING_FILE = "gating.npz"
-#: the nearest-demonstration choice the learned gating is compared with: the initial gating made this sharp is
-#: one-hot on the strike whose demonstrated ball is nearest (its basis functions fall with the distance)
-NEAREST_SHARPNESS = 1e4
 SETTINGS_FILE, CONFIG_FILE, SUMMARY_FILE = "learn.json", "config.toml", "summary.json"
 HELDOUT_FILE, CURVE_FILE = "heldout.jsonl", "learning_curve.png"
 HELDOUT_CHUNK = 20   # held-out trials run at once (at least): the progress bar moves per chunk
@@ -260,8 +257,10 @@ class GatingParameters:
     def gating(self, theta: np.ndarray) -> Gating:
         return self.start.with_theta(theta)
 
-    def item(self, index: int, seed: int, theta: np.ndarray) -> tuple:
-        return (index, seed, None, False, None, self.gating(theta))
+    def item(self, index: int, seed: int, theta: np.ndarray | None) -> tuple:
+        """A trial with the gating of θ; θ None: the nearest demonstration (the initial gating made hard)."""
+        gating = Gating.initial(list(self.start.centres), hard=True) if theta is None else self.gating(theta)
+        return (index, seed, None, False, None, gating)
 
     def save(self, theta: np.ndarray, path: Path, **provenance) -> None:
         self.gating(theta).save(path, **provenance)
@@ -390,8 +389,7 @@ def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.nda
     the nearest-demonstration choice too)."""
     compared = [("before", params.theta0), ("after", theta)]
     if spec.gating:
-        nearest = Gating.initial(list(params.start.centres), sharpness=NEAREST_SHARPNESS)
-        compared.append(("nearest", nearest.theta.ravel()))
+        compared.append(("nearest", None))
     items = [params.item(which * spec.heldout + i, spec.heldout_seed(i), th)
              for which, (_, th) in enumerate(compared) for i in range(spec.heldout)]
     records: dict[int, dict] = {}

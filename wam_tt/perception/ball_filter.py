@@ -55,9 +55,15 @@ _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md)
 _FRICTION_BELIEF_STD = 0.1
 _FRICTION_RANGE = (0.03, 0.6)
 _FRICTION_STEP = 0.01        # finite-difference step of the sensitivity to μ
+# The table's normal restitution likewise: tables differ more than the ITTF range says (0.875-0.913 from a 30 cm
+# drop; the measured table of the real serves: 0.97), so a believed value is good to about ±0.05.
+_COR_BELIEF_STD = 0.05
+_COR_RANGE = (0.6, 0.99)   # the finite-difference step above it must stay below 1
+_COR_STEP = 0.005
 _LEARN_WINDOW = 0.10         # s of fused points after the bounce that the fit uses
 _LEARN_MIN_POINTS = 10       # of the window's 20 frames; fewer fused: no estimate
 _LEARN_MAX_STD = 0.05        # the fit's μ std must be below this (a rolling bounce has none: infinite std)
+_LEARN_MAX_COR_STD = 0.05    # and its restitution's
 
 
 @dataclass(frozen=True)
@@ -162,13 +168,25 @@ def _predicted_positions(x: np.ndarray, t0: float, times: list[float], model: ba
 def fit_friction(watch: _BounceWatch, model: ballistics.BallModel) -> tuple[float, float]:
     """The table friction μ that best explains the points fused after a bounce, from the state before it.
 
-    Gauss-Newton on μ alone (the restitution's error costs nothing measurable, issue 12): the points' residuals
-    against the model's flight from the pre-bounce state, weighted by the points' covariance plus the pre-bounce
-    state's (its covariance carried to every point: the residuals are correlated through it). The sensitivity to μ
-    is taken one-sided both ways and the smaller kept: a ball that rolls off the table at μ̂ or just above it has
-    none on that side, so its std is then large (infinite if it rolls both ways) and the estimate refused.
-    Returns (μ̂ clipped to the plausible range, its std from the points alone).
+    The sensitivity to μ is taken one-sided both ways and the smaller kept: a ball that rolls off the table at μ̂
+    or just above it has none on that side, so its std is then large (infinite if it rolls both ways) and the
+    estimate refused. Returns (μ̂ clipped to the plausible range, its std from the points alone).
     """
+    return _fit_table(watch, model, "table_friction", _FRICTION_STEP, _FRICTION_RANGE, one_sided=True)
+
+
+def fit_restitution(watch: _BounceWatch, model: ballistics.BallModel) -> tuple[float, float]:
+    """The table's normal restitution e that best explains the points fused after a bounce: the height the ball
+    rises to after it, which a real table gives 0.87-0.97 of (ITTF; a measured competition table). Returns
+    (ê clipped to the plausible range, its std from the points alone)."""
+    return _fit_table(watch, model, "table_cor", _COR_STEP, _COR_RANGE, one_sided=False)
+
+
+def _fit_table(watch: _BounceWatch, model: ballistics.BallModel, field: str, step_size: float,
+               bounds: tuple[float, float], one_sided: bool) -> tuple[float, float]:
+    """Gauss-Newton on one table parameter of the model: the points' residuals against the model's flight from
+    the pre-bounce state, weighted by the points' covariance plus the pre-bounce state's (its covariance carried
+    to every point: the residuals are correlated through it)."""
     times = [q.time for q in watch.points]
     z = np.concatenate([q.position for q in watch.points])
     n = len(times)
@@ -183,25 +201,28 @@ def fit_friction(watch: _BounceWatch, model: ballistics.BallModel) -> tuple[floa
         xp[i] += eps[i]
         jx[:, i] = (_predicted_positions(xp, watch.t, times, model).ravel() - base) / eps[i]
     c_inv = np.linalg.inv(r_meas + jx @ watch.p @ jx.T)
-    mu = model.table_friction
+    value = getattr(model, field)
     info = 0.0
     for _ in range(4):
-        m = dataclasses.replace(model, table_friction=mu)
+        m = dataclasses.replace(model, **{field: value})
         pred = _predicted_positions(watch.x, watch.t, times, m).ravel()
         up = (_predicted_positions(watch.x, watch.t, times,
-                                   dataclasses.replace(m, table_friction=mu + _FRICTION_STEP)).ravel() - pred)
+                                   dataclasses.replace(m, **{field: value + step_size})).ravel() - pred)
         down = (pred - _predicted_positions(watch.x, watch.t, times,
-                                            dataclasses.replace(m, table_friction=max(mu - _FRICTION_STEP, 1e-6))
+                                            dataclasses.replace(m, **{field: max(value - step_size, 1e-6)})
                                             ).ravel())
-        j = (up if up @ c_inv @ up < down @ c_inv @ down else down) / _FRICTION_STEP
+        if one_sided:
+            j = (up if up @ c_inv @ up < down @ c_inv @ down else down) / step_size
+        else:
+            j = (up + down) / (2 * step_size)
         info = float(j @ c_inv @ j)
         if info <= 0.0:
-            return mu, math.inf
+            return value, math.inf
         step = float(j @ c_inv @ (z - pred)) / info
-        mu = float(np.clip(mu + step, *_FRICTION_RANGE))
+        value = float(np.clip(value + step, *bounds))
         if abs(step) < 1e-4:
             break
-    return mu, math.sqrt(1.0 / info)
+    return value, math.sqrt(1.0 / info)
 
 
 def friction_model_error(watch: _BounceWatch, model: ballistics.BallModel, velocity_error: float) -> float:
@@ -234,6 +255,7 @@ class BallFilter:
         # the table's friction as the filter knows it: the belief, then what the bounces it tracked told of it
         # (kept across tracks: it is the same table all trial)
         self.friction_std = _FRICTION_BELIEF_STD
+        self.cor_std = _COR_BELIEF_STD
         self.bounce_estimates: list[BounceEstimate] = []
         self._watch: _BounceWatch | None = None
         self._refiltering = False
@@ -421,11 +443,19 @@ class BallFilter:
         return True
 
     def _learn_bounce(self) -> None:
-        """Fit the table's friction to the bounce just watched and, where it identifies μ, blend the fit into the
-        filter's belief by their variances; the filter's model (its predictions, later bounces) then uses it."""
+        """Fit the table's restitution and friction to the bounce just watched and, where it identifies them,
+        blend the fits into the filter's belief by their variances; the filter's model (its predictions, later
+        bounces) then uses them."""
         watch, self._watch = self._watch, None
         if len(watch.points) < _LEARN_MIN_POINTS:
             return
+        # the restitution first: the rise after the bounce tells it apart from the friction's change of speed
+        e, e_std = fit_restitution(watch, self.model)
+        learned_cor = e_std < _LEARN_MAX_COR_STD
+        if learned_cor:
+            w = self.cor_std**2 / (self.cor_std**2 + e_std**2)
+            self.model = dataclasses.replace(self.model, table_cor=self.model.table_cor + w * (e - self.model.table_cor))
+            self.cor_std = math.sqrt(self.cor_std**2 * e_std**2 / (self.cor_std**2 + e_std**2))
         mu, fit_std = fit_friction(watch, self.model)
         accepted = fit_std < _LEARN_MAX_STD
         # blended by its whole uncertainty: the points' and the bounce model's own error
@@ -437,6 +467,7 @@ class BallFilter:
             belief_std = math.sqrt(belief_std**2 * std**2 / (belief_std**2 + std**2))
             self.model = dataclasses.replace(self.model, table_friction=belief)
             self.friction_std = belief_std
+        if accepted or learned_cor:
             self._refilter(watch)
         self.bounce_estimates.append(BounceEstimate(watch.t, mu, std, accepted, belief, belief_std))
 

@@ -25,7 +25,7 @@ from wam_tt.robot.velocity import JointVelocityEstimator
 from wam_tt.strategy.demonstration import Demonstration
 from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.hitting import HittingParams, HittingPlan, HittingPlanner
-from wam_tt.strategy.hitting_point import HitCost, StrikeSelector
+from wam_tt.strategy.hitting_point import HitCost, StrikeSelector, time_after_bounce
 from wam_tt.strategy.library import Strike
 from wam_tt.strategy.strike_primitive import StrikePrimitive
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
@@ -234,6 +234,12 @@ class Brain:
             plan, _ = self._plan_on(plane_y, t, q)
             if plan is not None and (best is None or plan.cost < best.cost):
                 best, best_y = plan, plane_y
+        s = self.belief.strategy
+        if (best is not None and self.supervisor.stage == "await" and best.spread > s.max_prediction_std
+                and best.time - t > s.strike_time + s.replan_period):
+            # a fresh track's first predictions are unsure, and a strike once started follows its plan: while
+            # a whole strike still fits before the hit, wait for a surer prediction (and choose again then)
+            return None
         if best is not None:
             self._plane_y = best_y
             # the planners' warm starts must come from the chosen point, not from the last candidate tried
@@ -260,16 +266,20 @@ class Brain:
         spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
         if self.plan is not None and spread > max(self.belief.strategy.max_prediction_std, self._plan_spread):
             return None, False
-        weights = self.selector.weights(pred.position, pred.velocity, robot_side[0] if robot_side else None)
+        after_bounce = time_after_bounce(pred.position, pred.velocity, robot_side[0] if robot_side else None)
+        weights = self.selector.weights(pred.position, pred.velocity, after_bounce)
         planner = self.planners[int(np.argmax(weights))] if weights is not None else self.planner
         plan = planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
         if plan is not None:
-            plan.weights = weights
+            plan.weights, plan.after_bounce, plan.spread = weights, after_bounce, spread
             if not self.supervisor.can_strike(plan):
                 plan = None
-        if plan is not None:
-            if self.belief.strategy.hitting == "chosen":
+        if plan is not None and self.belief.strategy.hitting == "chosen":
+            if self.hit_cost.feasible(plan, t, q):
                 plan.cost = self.hit_cost(plan, t, q)
+            else:
+                plan = None
+        if plan is not None:
             self._plan_spread = spread
         return plan, plan is None
 

@@ -8,10 +8,12 @@ centres in the scaled augmented state plus a constant: the shares are positive a
 every parameter vector the learner explores is a valid mixture.
 
 Initial parameters: the centres are the strikes' demonstrated balls and Θ = β I, a soft choice of the nearest
-demonstration (`Gating.initial`); `nearest` is the hard choice the comparison is made against.
+demonstration (`Gating.initial`). A `hard` gating plays only the strike of the largest weight; the initial one
+made hard is exactly the nearest demonstration (each strike's weight grows with the nearness of its own
+demonstrated ball), the choice the learned mixture is compared with (`strategy.selection = "nearest"`).
 
 File (numpy .npz, `wam-tt learn --gating` writes DIR/gating.npz, `strategy.gating` plays it): `theta`
-(n_strikes, n_centres + 1), `centres` (n_centres, 7), `width`, `format` = 1.
+(n_strikes, n_centres + 1), `centres` (n_centres, 7), `width`, `hard`, `format` = 1.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from wam_tt.fileio import atomic_write
 from wam_tt.strategy import npz
 
 FORMAT = 1
-#: Θ = β I at the start: β = 3 gives the nearest demonstration about 0.8 of the weight at its own centre
+#: Θ = β I at the start: at its own demonstrated ball a strike's weight is then e^β times a far strike's
 INITIAL_SHARPNESS = 3.0
 
 
@@ -39,6 +41,7 @@ class Gating:
     theta: np.ndarray     # (n_strikes, n_centres + 1): one row of basis weights per strike, the last the constant
     centres: np.ndarray   # (n_centres, d) in the scaled augmented state
     width: float = 1.0    # of each basis function, in the scaled state
+    hard: bool = False    # play only the strike of the largest weight
 
     def __post_init__(self) -> None:
         theta, centres = np.asarray(self.theta, float), np.asarray(self.centres, float)
@@ -57,41 +60,40 @@ class Gating:
         return self.theta.shape[0]
 
     @classmethod
-    def initial(cls, states: list[np.ndarray], sharpness: float = INITIAL_SHARPNESS) -> Gating:
-        """Centres on the strikes' demonstrated balls, each strike weighting its own: a soft nearest choice."""
+    def initial(cls, states: list[np.ndarray], sharpness: float = INITIAL_SHARPNESS, hard: bool = False) -> Gating:
+        """Centres on the strikes' demonstrated balls, each strike weighting its own: a soft nearest choice
+        (with `hard`, the nearest demonstration itself)."""
         centres = np.array(states, dtype=float)
         n = len(states)
         theta = np.hstack([sharpness * np.eye(n), np.zeros((n, 1))])
-        return cls(theta, centres)
+        return cls(theta, centres, hard=hard)
 
     def features(self, x: np.ndarray) -> np.ndarray:
         d2 = np.sum((self.centres - np.asarray(x, float)) ** 2, axis=1)
         return np.append(np.exp(-0.5 * d2 / self.width**2), 1.0)
 
     def weights(self, x: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
-        """The strikes' shares at augmented state x (softmax of Θ φ(x)); `theta` in place of the own Θ."""
+        """The strikes' shares at augmented state x (softmax of Θ φ(x); one-hot on its largest if `hard`);
+        `theta` in place of the own Θ."""
         a = (self.theta if theta is None else theta) @ self.features(x)
+        if self.hard:
+            w = np.zeros(a.size)
+            w[int(np.argmax(a))] = 1.0
+            return w
         e = np.exp(a - a.max())
         return e / e.sum()
 
     def with_theta(self, theta: np.ndarray) -> Gating:
-        return Gating(np.asarray(theta, float).reshape(self.theta.shape), self.centres, self.width)
+        return Gating(np.asarray(theta, float).reshape(self.theta.shape), self.centres, self.width, self.hard)
 
     def save(self, path: str | Path, **provenance) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
-        np.savez(buffer, format=FORMAT, theta=self.theta, centres=self.centres, width=self.width, **provenance)
+        np.savez(buffer, format=FORMAT, theta=self.theta, centres=self.centres, width=self.width, hard=int(self.hard),
+                 **provenance)
         atomic_write(path, buffer.getvalue())
         return path
-
-
-def nearest(states: list[np.ndarray], x: np.ndarray) -> np.ndarray:
-    """One-hot weights on the strike whose demonstrated ball is nearest x (in the scaled augmented state)."""
-    d2 = [float(np.sum((s - x) ** 2)) for s in states]
-    w = np.zeros(len(states))
-    w[int(np.argmin(d2))] = 1.0
-    return w
 
 
 def load_gating(path: str | Path) -> Gating:
@@ -104,7 +106,8 @@ def load_gating(path: str | Path) -> Gating:
         if "format" in fields and npz.number(fields, "format", where) != FORMAT:
             raise GatingError(f"{where} is format {fields['format']}, this wam-tt reads {FORMAT}")
         return Gating(npz.numbers(fields, "theta", where), npz.numbers(fields, "centres", where),
-                      npz.number(fields, "width", where))
+                      npz.number(fields, "width", where),
+                      bool(npz.number(fields, "hard", where)) if "hard" in fields else False)
     except npz.NpzError as exc:
         raise GatingError(str(exc)) from None
     except GatingError as exc:

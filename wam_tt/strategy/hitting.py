@@ -58,6 +58,8 @@ class HittingPlan:
     fallback: str = ""          # "" when the plan is as asked, else what was given up
     weights: np.ndarray | None = None  # the strike library's gating weights for this hit (None: the first strike)
     cost: float = 0.0           # the hitting-point cost it was chosen by (strategy.hitting = "chosen")
+    after_bounce: float | None = None  # predicted time from the ball's bounce on the robot's half to the hit [s]
+    spread: float = 0.0         # std of the predicted hitting point it was made from [m]
 
 
 def _landing(start, vel, spin, flight_time, model) -> np.ndarray:

@@ -9,11 +9,15 @@ weighted by a `strategy.cost_*` key and each about 1 where the arm is at its lim
 - range: how close the hitting posture, or the strike's start posture, comes to a joint's range (within
   RANGE_MARGIN rad);
 - speed: the fastest joint hitting velocity over its limit (`strategy.max_joint_speed`);
-- accel: the swing back's peak acceleration, a quintic from the current posture to the strike's start in the
-  time left, over the MPI limit of 200 rad/s²;
+- accel: the swing back's peak acceleration and speed, a quintic from the current posture to the strike's start
+  in the time left, over the MPI limits of 200 rad/s² and 10 rad/s (the larger); a swing back past either
+  limit makes the point infeasible (`HitCost.feasible`);
 - torque: the inverse-dynamics torque at the hit, with the demonstrated acceleration there, over the motors'
   limits;
 - racket: the racket speed over `strategy.max_racket_speed`;
+- bounce: how much less than `strategy.correction_time` the hit leaves after the ball's bounce on the robot's
+  half (the bounce is where the prediction is least sure, and a real table's restitution and friction are known
+  only roughly: a hit right after it cannot be corrected for what the bounce did);
 - fallback: a shot that gave up the flight or the target it was asked for (the predicted landing is then
   elsewhere).
 
@@ -27,7 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from wam_tt.strategy.gating import Gating, nearest
+from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.library import Strike, augmented_state
 
 if TYPE_CHECKING:
@@ -38,7 +42,9 @@ if TYPE_CHECKING:
 
 RANGE_MARGIN = 0.3        # [rad] a joint this close to its range costs (1 at the range)
 ACCEL_LIMIT = 200.0       # [rad/s²] MPI
+SPEED_LIMIT = 10.0        # [rad/s] MPI
 QUINTIC_PEAK = 5.7735     # peak |q̈| of a rest-to-rest quintic over distance d and time T is 5.77 d / T²
+QUINTIC_SPEED = 1.875     # and its peak |q̇| 1.875 d / T
 
 
 class HitCost:
@@ -62,24 +68,51 @@ class HitCost:
         lo, hi = sup.q_min, sup.q_max
         margin = min(float(np.min(np.minimum(plan.q - lo, hi - plan.q))),
                      float(np.min(np.minimum(start - lo, hi - start))))
-        swing_time = max(time_left - s.strike_time, s.min_swing_back_time)
-        accel = QUINTIC_PEAK * float(np.max(np.abs(start - q_now))) / swing_time**2
+        swing_speed, accel = self.swing(plan, t, q_now, start)
         mix = sup.mix_of(plan)
         qdd_hit = sum(share * sup.strikes[i].demo.qdd[sup.strikes[i].demo.hit_index] for i, share in mix)
         torque = self.robot.inverse_dynamics(plan.q, plan.qd, qdd_hit)
         return {"time": max(0.0, nominal - time_left) / nominal,
                 "range": max(0.0, 1.0 - margin / RANGE_MARGIN),
                 "speed": float(np.max(np.abs(plan.qd))) / s.max_joint_speed,
-                "accel": accel / ACCEL_LIMIT,
+                "accel": max(accel / ACCEL_LIMIT, swing_speed / SPEED_LIMIT),
                 "torque": float(np.max(np.abs(torque) / self.robot.torque_limits)),
                 "racket": float(np.linalg.norm(plan.racket_vel)) / s.max_racket_speed,
+                "bounce": max(0.0, 1.0 - (plan.after_bounce or 0.0) / s.correction_time),
                 "fallback": 1.0 if plan.fallback else 0.0}
+
+    def swing(self, plan: HittingPlan, t: float, q_now: np.ndarray, start: np.ndarray | None = None
+              ) -> tuple[float, float]:
+        """Peak joint speed and acceleration of getting from the current posture to the strike's start: a
+        quintic swing back over the time the strike leaves, or, with less than the shortest swing back, the
+        offset the strike itself must take up on its way (the supervisor then strikes at once)."""
+        s = self.s
+        if start is None:
+            start, _ = self.supervisor.offset_start(plan, clip=False)
+        distance = float(np.max(np.abs(start - q_now)))
+        time_left = plan.time - t
+        swing_time = time_left - s.strike_time
+        if swing_time < s.min_swing_back_time:
+            swing_time = time_left
+        return QUINTIC_SPEED * distance / swing_time, QUINTIC_PEAK * distance / swing_time**2
+
+    def feasible(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> bool:
+        """Whether getting to the strike stays within the MPI limits (10 rad/s, 200 rad/s²)."""
+        speed, accel = self.swing(plan, t, q_now)
+        return speed <= SPEED_LIMIT and accel <= ACCEL_LIMIT
 
     def __call__(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> float:
         s = self.s
         weights = {"time": s.cost_time, "range": s.cost_range, "speed": s.cost_speed, "accel": s.cost_accel,
-                   "torque": s.cost_torque, "racket": s.cost_racket, "fallback": s.cost_fallback}
+                   "torque": s.cost_torque, "racket": s.cost_racket, "bounce": s.cost_bounce,
+                   "fallback": s.cost_fallback}
         return float(sum(weights[k] * v for k, v in self.terms(plan, t, q_now).items()))
+
+
+def time_after_bounce(ball_pos, ball_vel, bounce_y: float | None) -> float:
+    """The time from the bounce to a predicted crossing, from the crossing itself (the speed along y hardly
+    changes after the bounce); 0 for a ball predicted to arrive without a bounce on this half."""
+    return (bounce_y - ball_pos[1]) / -ball_vel[1] if bounce_y is not None else 0.0
 
 
 class StrikeSelector:
@@ -92,7 +125,9 @@ class StrikeSelector:
             missing = [k.name for k, x in zip(strikes, self.states) if x is None]
             raise ValueError(f"strategy.library: the demonstrations of {', '.join(missing)} do not record the "
                              "ball they hit (hit_ball_vel, hit_after_bounce), which choosing among strikes needs")
-        if gating is None and len(strikes) > 1:
+        if selection == "nearest" and len(strikes) > 1:
+            gating = Gating.initial(self.states, hard=True)
+        elif gating is None and len(strikes) > 1:
             gating = Gating.initial(self.states)
         if gating is not None and gating.n_strikes != len(strikes):
             raise ValueError(f"strategy.gating: the gating weighs {gating.n_strikes} strikes, the library holds "
@@ -100,13 +135,7 @@ class StrikeSelector:
         self.gating = gating
         self.single = len(strikes) == 1
 
-    def weights(self, ball_pos, ball_vel, bounce_y: float | None) -> np.ndarray | None:
+    def weights(self, ball_pos, ball_vel, after_bounce: float) -> np.ndarray | None:
         if self.single:
             return None
-        # the time from the bounce to the hit, from the predicted crossing (the speed along y hardly changes
-        # after the bounce); a ball predicted to arrive without a bounce on this half has none
-        after = (bounce_y - ball_pos[1]) / -ball_vel[1] if bounce_y is not None else 0.0
-        x = augmented_state(ball_pos, ball_vel, after)
-        if self.selection == "nearest":
-            return nearest(self.states, x)
-        return self.gating.weights(x)
+        return self.gating.weights(augmented_state(ball_pos, ball_vel, after_bounce))
