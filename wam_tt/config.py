@@ -140,14 +140,42 @@ class RobotConfig:
 
 @dataclass(frozen=True)
 class LauncherConfig:
-    """Ball gun at the far end (MPI): position ranges and initial velocity and spin ranges (uniform)."""
+    """Ball gun at the far end. `box` (MPI): position, velocity and spin drawn uniformly from ranges. `rally`:
+    balls like a real rally's, speed and spin log-normal, aimed at a first bounce drawn on the robot's half."""
 
+    mode: str = _spec("box", choices=("box", "rally"),
+                      doc="box: uniform ranges (position_*, velocity_*, spin_*); rally: the rally_* statistics")
     position_min: tuple[float, float, float] = _spec((-0.15, 1.57, 0.89), doc="[m]")
     position_max: tuple[float, float, float] = _spec((0.15, 1.62, 0.93), doc="[m]")
     velocity_min: tuple[float, float, float] = _spec((-0.3, -5.4, 3.2), doc="[m/s]")
     velocity_max: tuple[float, float, float] = _spec((0.3, -5.0, 3.5), doc="[m/s]")
     spin_min: tuple[float, float, float] = _spec((10.0, -10.0, -10.0), doc="[rad/s]")
     spin_max: tuple[float, float, float] = _spec((40.0, 10.0, 10.0), doc="[rad/s]")
+    # rally defaults: the published statistics of DeepMind's real rally set (D'Ambrosio et al. 2025): speed median
+    # 5.5 m/s (5-95 %: 3.9-7.8), spin median 54 rad/s (95 %: 104), 37 % topspin
+    rally_speed_median: float = _spec(5.5, lo=0.5, hi=MAX_BALL_SPEED / 2,
+                                      doc="median ball speed at the start, log-normal [m/s]")
+    rally_speed_p95: float = _spec(7.8, lo=0.5, hi=MAX_BALL_SPEED / 2,
+                                   doc="95th percentile of the speed [m/s]; the 5th is median^2 / p95")
+    rally_spin_median: float = _spec(54.0, lo=0.0, lo_open=True, hi=MAX_BALL_SPIN / 2,
+                                     doc="median spin, log-normal [rad/s]")
+    rally_spin_p95: float = _spec(104.0, lo=0.0, lo_open=True, hi=MAX_BALL_SPIN / 2,
+                                  doc="95th percentile of the spin [rad/s]")
+    rally_topspin_share: float = _spec(0.37, lo=0.0, hi=1.0, doc="share of topspin balls; the rest backspin")
+    rally_spin_tilt: float = _spec(40.0, lo=0.0, hi=90.0,
+                                   doc="spin axis tilted uniformly up to this far from the pure top/backspin axis "
+                                       "toward sidespin [deg]")
+    # the start box reaches from 0.4 m behind the far end to halfway over the far half: measured, a ball slower
+    # than 4.5 m/s that starts behind the far end cannot reach the robot's half over the net (the short balls of
+    # a rally are hit over the table)
+    rally_start_min: tuple[float, float, float] = _spec((-0.5, 0.8, 0.91),
+                                                        doc="start box at the far end (the opponent's racket), "
+                                                            "low corner [m]")
+    rally_start_max: tuple[float, float, float] = _spec((0.5, 1.8, 1.21), doc="start box, high corner [m]")
+    rally_bounce_min: tuple[float, float] = _spec((-0.65, -1.37),
+                                                  doc="first bounce drawn uniformly in this box on the robot's "
+                                                      "half, low corner (x, y) [m]")
+    rally_bounce_max: tuple[float, float] = _spec((0.65, 0.0), doc="first-bounce box, high corner (x, y) [m]")
 
 
 @dataclass(frozen=True)
@@ -560,6 +588,36 @@ def _check_launcher(cfg: Config) -> None:
         if fastest > bound:
             raise ConfigError(f"launcher.{lo_key}, launcher.{hi_key}: balls up to {fastest:g} {unit}, more than any "
                               f"real ball (at most {bound:g} {unit})")
+    _check_rally(cfg)
+
+
+def _check_rally(cfg: Config) -> None:
+    """The rally mode's statistics and boxes: percentiles above medians, boxes the right way round; in rally mode a
+    start box on the opponent's side of the net clear of the solids, a first-bounce box on the robot's half."""
+    launcher, t = cfg.launcher, cfg.table
+    for what in ("speed", "spin"):
+        median, p95 = getattr(launcher, f"rally_{what}_median"), getattr(launcher, f"rally_{what}_p95")
+        if p95 <= median:
+            raise ConfigError(f"launcher.rally_{what}_p95: {p95:g} must exceed launcher.rally_{what}_median "
+                              f"({median:g})")
+    for lo_key, hi_key in (("rally_start_min", "rally_start_max"), ("rally_bounce_min", "rally_bounce_max")):
+        if any(a > b for a, b in zip(getattr(launcher, lo_key), getattr(launcher, hi_key))):
+            raise ConfigError(f"launcher.{lo_key}: must not exceed launcher.{hi_key} in any component")
+    if launcher.mode != "rally":
+        return   # the boxes are only placed in the scene when they are used
+    if launcher.rally_start_min[1] <= 0.0:
+        raise ConfigError(f"launcher.rally_start_min: y = {launcher.rally_start_min[1]:g} m is not on the opponent's "
+                          "side of the net (must be > 0)")
+    if launcher.rally_start_min[2] <= LAUNCHER_MIN_HEIGHT:
+        raise ConfigError(f"launcher.rally_start_min: z = {launcher.rally_start_min[2]:g} m is too low (must be > "
+                          f"{LAUNCHER_MIN_HEIGHT:g} m)")
+    solid = _solid_in_box(cfg, launcher.rally_start_min, launcher.rally_start_max)
+    if solid:
+        raise ConfigError(f"launcher.rally_start_min, launcher.rally_start_max: balls would start inside the {solid}")
+    (x_lo, y_lo), (x_hi, y_hi) = launcher.rally_bounce_min, launcher.rally_bounce_max
+    if x_lo < -t.width / 2 or x_hi > t.width / 2 or y_lo < -t.length / 2 or y_hi > 0.0:
+        raise ConfigError(f"launcher.rally_bounce_min, launcher.rally_bounce_max: the first-bounce box must lie on "
+                          f"the robot's half of the table (|x| <= {t.width / 2:g} m, {-t.length / 2:g} <= y <= 0 m)")
 
 
 def _check_hanging(cfg: Config) -> None:

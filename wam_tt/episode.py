@@ -176,9 +176,11 @@ def hanging_ball(cfg: Config, seed: int) -> tuple[np.ndarray, float]:
     return anchor, cfg.hanging.string_length - dz
 
 
-def initial_ball(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None) -> BallState:
+def initial_ball(cfg: Config, scenario: str, seed: int, ball_states: list[BallState] | None,
+                 world: Config | None = None) -> BallState:
+    """The ball of trial `seed`; `world`: the trial's true world, in which the rally launcher aims (default `cfg`)."""
     if scenario == "launcher":
-        return Launcher(cfg.launcher).sample(seed)
+        return Launcher(cfg.launcher, world or cfg).sample(seed)
     if scenario == "replay":
         return Replay(ball_states or load_ball_states(DEFAULT_BALL_STATES, cfg)).sample(seed)
     anchor, length = hanging_ball(cfg, seed)
@@ -219,7 +221,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
         raise ConfigError(f"strike primitive: {exc}") from None
     if scenario == "hanging":
         scene_mod.place_string(world.model, *hanging_ball(cfg, seed))
-    ball = initial_ball(cfg, scenario, seed, ball_states)
+    ball = initial_ball(cfg, scenario, seed, ball_states, trial_truth.world_config(cfg))
     world.reset(ball, brain.rest)
     judge = Judge(scene)
     rig = make_rig(cfg, camera_rng(seed), trial_truth.cameras)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wam_tt import ballistics
 from wam_tt.config import MAX_BALL_SPEED, MAX_BALL_SPIN, Config, LauncherConfig, solids
 
 #: the keys of one record of the real-ball format (data/README.md)
@@ -44,21 +45,159 @@ def trial_rng(seed: int) -> np.random.Generator:
 
 
 class Launcher:
-    """A ball gun that draws position, velocity and spin uniformly from the configured boxes.
+    """The ball gun behind the far end, in the configured mode (`launcher.mode`).
 
-    The default ranges (config.LauncherConfig) mimic the MPI ball gun behind the far end: balls that clear the
-    net, bounce once on the robot's half and reach the hitting area in front of the robot.
+    `box`: position, velocity and spin drawn uniformly from the configured boxes. The default ranges
+    (config.LauncherConfig) mimic the MPI ball gun: balls that clear the net, bounce once on the robot's half and
+    reach the hitting area in front of the robot.
+
+    `rally`: balls like those a robot meets in a rally (`RallyGun`); it needs the world `world` the balls fly in.
     """
 
-    def __init__(self, cfg: LauncherConfig):
+    def __init__(self, cfg: LauncherConfig, world: Config | None = None):
         self.cfg = cfg
         self._lo = np.array([cfg.position_min, cfg.velocity_min, cfg.spin_min])
         self._hi = np.array([cfg.position_max, cfg.velocity_max, cfg.spin_max])
+        if cfg.mode == "rally":
+            if world is None:
+                raise ValueError("the rally launcher aims its balls in a world: pass the trial's config")
+            self._rally: RallyGun | None = RallyGun(cfg, world)
+        else:
+            self._rally = None
 
     def sample(self, seed: int) -> BallState:
-        u = trial_rng(seed).random((3, 3))
+        rng = trial_rng(seed)
+        if self._rally is not None:
+            return self._rally.draw(rng)[0]
+        u = rng.random((3, 3))
         pos, vel, spin = self._lo + u * (self._hi - self._lo)
         return BallState(pos=pos, vel=vel, spin=spin)
+
+
+#: the standard normal's 95th percentile: a log-normal's sigma is log(p95 / median) / Z95
+_Z95 = 1.6448536269514722
+#: start and first-bounce points drawn for one speed and spin before they are given up as unplayable together
+_GEOMETRY_TRIES = 50
+#: the elevations of the coarse aim [rad]: flat drives to lobs
+_ELEVATIONS = np.radians(np.arange(-30.0, 70.1, 5.0))
+#: the longest flight to the first bounce the aim looks at [s]
+_MAX_FLIGHT = 1.5
+#: the aim's Newton iterations stop when the first bounce is this close to the drawn point [m]
+_AIM_TOL = 1e-4
+_AIM_MAX_ITER = 10
+#: finite-difference step of the aim's Jacobian [rad]
+_AIM_STEP = 1e-6
+
+
+class RallyGun:
+    """Rally balls toward the robot, from the statistics of a real rally set (D'Ambrosio et al. 2025).
+
+    Speed and spin are log-normal (median and 95th percentile configured), topspin with the configured share and
+    backspin otherwise, the spin axis tilted uniformly toward sidespin up to `rally_spin_tilt`. The ball starts in
+    `rally_start_*` at the far end and is aimed, with the world's own ball model (drag, Magnus, its table), so that
+    it clears the net and bounces first at a point drawn uniformly in `rally_bounce_*`. A speed and spin keep their
+    draw: when the start and bounce point cannot be joined at that speed (a slow ball cannot reach the far end of
+    the robot's half; a fast one cannot drop just behind the net), both are drawn again, so the speed and spin
+    statistics are the configured ones and the bounce points spread over what each speed can reach (thinner near
+    the net and the end line than a uniform spread). Only a speed no pair fits in `_GEOMETRY_TRIES` draws (the
+    slowest balls, below about 3.5 m/s from the default start box) is drawn again.
+    """
+
+    def __init__(self, cfg: LauncherConfig, world: Config):
+        self.cfg = cfg
+        self.model = ballistics.from_config(world)
+        t = world.table
+        self.net_top = t.height + t.net_height + world.ball.radius
+        self._speed_sigma = math.log(cfg.rally_speed_p95 / cfg.rally_speed_median) / _Z95
+        self._spin_sigma = math.log(cfg.rally_spin_p95 / cfg.rally_spin_median) / _Z95
+
+    def draw(self, rng: np.random.Generator) -> tuple[BallState, np.ndarray]:
+        """One ball from `rng`, and the point (x, y) it was aimed to bounce on first."""
+        c = self.cfg
+        while True:
+            speed = c.rally_speed_median * math.exp(self._speed_sigma * rng.standard_normal())
+            spin = c.rally_spin_median * math.exp(self._spin_sigma * rng.standard_normal())
+            sign = 1.0 if rng.random() < c.rally_topspin_share else -1.0
+            tilt = math.radians(c.rally_spin_tilt) * rng.uniform(-1.0, 1.0)
+            if speed > MAX_BALL_SPEED or spin > MAX_BALL_SPIN:
+                continue   # the log-normal's far tail: no real ball
+            for _ in range(_GEOMETRY_TRIES):
+                start = rng.uniform(c.rally_start_min, c.rally_start_max)
+                target = rng.uniform(c.rally_bounce_min, c.rally_bounce_max)
+                heading = math.atan2(target[0] - start[0], start[1] - target[1])
+                # topspin turns about z x heading (+x for a ball moving to -y), sidespin about z
+                axis = np.array([math.cos(tilt) * math.cos(heading), math.cos(tilt) * math.sin(heading),
+                                 math.sin(tilt)])
+                omega = sign * spin * axis
+                vel = self.aim(start, speed, omega, target, heading)
+                if vel is not None:
+                    return BallState(pos=start, vel=vel, spin=omega), target
+
+    @staticmethod
+    def velocity(speed: float, heading: float, elevation: float) -> np.ndarray:
+        """Velocity of `speed` toward azimuth `heading` (0: -y, positive toward +x) at `elevation` [rad]."""
+        c = math.cos(elevation)
+        return speed * np.array([c * math.sin(heading), -c * math.cos(heading), math.sin(elevation)])
+
+    def first_bounce(self, start, vel, omega, duration: float) -> np.ndarray | None:
+        """(x, y) of the first table bounce within `duration`, or None."""
+        bounces = ballistics.propagate_state(start, vel, omega, duration, self.model)[3]
+        return bounces[0].position[:2] if bounces else None
+
+    def aim(self, start: np.ndarray, speed: float, omega: np.ndarray, target: np.ndarray,
+            heading: float) -> np.ndarray | None:
+        """The velocity of `speed` from `start` whose first bounce is at `target` (x, y) after clearing the net,
+        or None if there is none. A coarse scan of elevations toward `heading` brackets the flights that bounce at
+        the target's distance; from each bracket, flattest (the drive) first, then the lob, Newton on heading and
+        elevation puts the bounce on the target until one clears the net."""
+        # y of each elevation's first bounce: +inf short of the net (it bounced on the far half), -inf long (none)
+        land_y = np.empty(len(_ELEVATIONS))
+        for i, elevation in enumerate(_ELEVATIONS):
+            bounce = self.first_bounce(start, self.velocity(speed, heading, elevation), omega, _MAX_FLIGHT)
+            land_y[i] = -np.inf if bounce is None else (np.inf if bounce[1] > 0.0 else bounce[1])
+        # every pair of neighbouring elevations between which the bounce passes the target, flattest first: the
+        # drive, then (if the drive cannot clear the net) the lob
+        for i in range(1, len(_ELEVATIONS)):
+            y0, y1 = land_y[i - 1], land_y[i]
+            if (y0 > target[1]) == (y1 > target[1]) or not (np.isfinite(y0) or np.isfinite(y1)):
+                continue
+            f = (y0 - target[1]) / (y0 - y1) if np.isfinite(y0) and np.isfinite(y1) else 0.5
+            elevation = _ELEVATIONS[i - 1] + f * (_ELEVATIONS[i] - _ELEVATIONS[i - 1])
+            vel = self._refine(start, speed, omega, target, heading, elevation)
+            if vel is not None:
+                return vel
+        return None
+
+    def _refine(self, start: np.ndarray, speed: float, omega: np.ndarray, target: np.ndarray, heading: float,
+                elevation: float) -> np.ndarray | None:
+        """Newton on (heading, elevation) from a first guess, to a first bounce on `target` past the net."""
+        x = np.array([heading, elevation])
+        for _ in range(_AIM_MAX_ITER):
+            vel = self.velocity(speed, *x)
+            bounce = self.first_bounce(start, vel, omega, _MAX_FLIGHT)
+            if bounce is None:
+                return None
+            miss = bounce - target
+            if np.hypot(*miss) < _AIM_TOL:
+                break
+            jac = np.empty((2, 2))
+            for j in range(2):
+                dx = x.copy()
+                dx[j] += _AIM_STEP
+                moved = self.first_bounce(start, self.velocity(speed, *dx), omega, _MAX_FLIGHT)
+                if moved is None:
+                    return None
+                jac[:, j] = (moved - bounce) / _AIM_STEP
+            try:
+                x = x - np.linalg.solve(jac, miss)
+            except np.linalg.LinAlgError:
+                return None
+        else:
+            return None
+        crossing = ballistics.plane_crossing(start, vel, omega, self.model, 0.0, max_time=_MAX_FLIGHT, bounce=False)
+        if crossing is None or crossing.position[2] < self.net_top or bounce[1] >= 0.0:
+            return None
+        return vel
 
 
 def _record_to_state(record: dict, table_height: float, where: str) -> BallState:
