@@ -89,6 +89,23 @@ _AIM_MAX_ITER = 10
 _AIM_STEP = 1e-6
 
 
+@dataclass(frozen=True)
+class _Shot:
+    """A rally ball's speed [m/s] and spin [rad/s] in its own frame: topspin about z x (heading), positive
+    forward (backspin negative), and sidespin about z."""
+
+    speed: float
+    topspin: float
+    sidespin: float
+
+    def at(self, heading: float, elevation: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity and spin launched toward azimuth `heading` (0: -y, positive toward +x) at `elevation` [rad]."""
+        c, sh, ch = math.cos(elevation), math.sin(heading), math.cos(heading)
+        vel = self.speed * np.array([c * sh, -c * ch, math.sin(elevation)])
+        # z x (sin h, -cos h, 0) = (cos h, sin h, 0): +x for a ball moving to -y
+        return vel, np.array([self.topspin * ch, self.topspin * sh, self.sidespin])
+
+
 class RallyGun:
     """Rally balls toward the robot, from the statistics of a real rally set (D'Ambrosio et al. 2025).
 
@@ -107,6 +124,7 @@ class RallyGun:
         self.cfg = cfg
         self.model = ballistics.from_config(world)
         t = world.table
+        #: the lowest the ball's centre may pass over the net's top edge
         self.net_top = t.height + t.net_height + world.ball.radius
         self._speed_sigma = math.log(cfg.rally_speed_p95 / cfg.rally_speed_median) / _Z95
         self._spin_sigma = math.log(cfg.rally_spin_p95 / cfg.rally_spin_median) / _Z95
@@ -121,60 +139,48 @@ class RallyGun:
             tilt = math.radians(c.rally_spin_tilt) * rng.uniform(-1.0, 1.0)
             if speed > MAX_BALL_SPEED or spin > MAX_BALL_SPIN:
                 continue   # the log-normal's far tail: no real ball
+            shot = _Shot(speed, sign * spin * math.cos(tilt), sign * spin * math.sin(tilt))
             for _ in range(_GEOMETRY_TRIES):
                 start = rng.uniform(c.rally_start_min, c.rally_start_max)
                 target = rng.uniform(c.rally_bounce_min, c.rally_bounce_max)
-                heading = math.atan2(target[0] - start[0], start[1] - target[1])
-                # topspin turns about z x heading (+x for a ball moving to -y), sidespin about z
-                axis = np.array([math.cos(tilt) * math.cos(heading), math.cos(tilt) * math.sin(heading),
-                                 math.sin(tilt)])
-                omega = sign * spin * axis
-                vel = self.aim(start, speed, omega, target, heading)
-                if vel is not None:
-                    return BallState(pos=start, vel=vel, spin=omega), target
+                launch = self.aim(start, shot, target)
+                if launch is not None:
+                    return BallState(pos=start, vel=launch[0], spin=launch[1]), target
 
-    @staticmethod
-    def velocity(speed: float, heading: float, elevation: float) -> np.ndarray:
-        """Velocity of `speed` toward azimuth `heading` (0: -y, positive toward +x) at `elevation` [rad]."""
-        c = math.cos(elevation)
-        return speed * np.array([c * math.sin(heading), -c * math.cos(heading), math.sin(elevation)])
-
-    def first_bounce(self, start, vel, omega, duration: float) -> np.ndarray | None:
-        """(x, y) of the first table bounce within `duration`, or None."""
-        bounces = ballistics.propagate_state(start, vel, omega, duration, self.model)[3]
+    def first_bounce(self, start, vel, omega) -> np.ndarray | None:
+        """(x, y) of the first table bounce within the longest flight looked at, or None."""
+        bounces = ballistics.propagate_state(start, vel, omega, _MAX_FLIGHT, self.model)[3]
         return bounces[0].position[:2] if bounces else None
 
-    def aim(self, start: np.ndarray, speed: float, omega: np.ndarray, target: np.ndarray,
-            heading: float) -> np.ndarray | None:
-        """The velocity of `speed` from `start` whose first bounce is at `target` (x, y) after clearing the net,
-        or None if there is none. A coarse scan of elevations toward `heading` brackets the flights that bounce at
-        the target's distance; from each bracket, flattest (the drive) first, then the lob, Newton on heading and
+    def aim(self, start: np.ndarray, shot: _Shot, target: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(velocity, spin) of `shot` from `start` whose first bounce is at `target` (x, y) after clearing the
+        net, or None if there is none. A coarse scan of elevations toward the target brackets the flights that
+        bounce at its distance; from each bracket, flattest (the drive) first, then the lob, Newton on heading and
         elevation puts the bounce on the target until one clears the net."""
+        heading = math.atan2(target[0] - start[0], start[1] - target[1])
         # y of each elevation's first bounce: +inf short of the net (it bounced on the far half), -inf long (none)
         land_y = np.empty(len(_ELEVATIONS))
         for i, elevation in enumerate(_ELEVATIONS):
-            bounce = self.first_bounce(start, self.velocity(speed, heading, elevation), omega, _MAX_FLIGHT)
+            bounce = self.first_bounce(start, *shot.at(heading, elevation))
             land_y[i] = -np.inf if bounce is None else (np.inf if bounce[1] > 0.0 else bounce[1])
-        # every pair of neighbouring elevations between which the bounce passes the target, flattest first: the
-        # drive, then (if the drive cannot clear the net) the lob
         for i in range(1, len(_ELEVATIONS)):
             y0, y1 = land_y[i - 1], land_y[i]
             if (y0 > target[1]) == (y1 > target[1]) or not (np.isfinite(y0) or np.isfinite(y1)):
                 continue
             f = (y0 - target[1]) / (y0 - y1) if np.isfinite(y0) and np.isfinite(y1) else 0.5
             elevation = _ELEVATIONS[i - 1] + f * (_ELEVATIONS[i] - _ELEVATIONS[i - 1])
-            vel = self._refine(start, speed, omega, target, heading, elevation)
-            if vel is not None:
-                return vel
+            launch = self._refine(start, shot, target, heading, elevation)
+            if launch is not None:
+                return launch
         return None
 
-    def _refine(self, start: np.ndarray, speed: float, omega: np.ndarray, target: np.ndarray, heading: float,
-                elevation: float) -> np.ndarray | None:
+    def _refine(self, start: np.ndarray, shot: _Shot, target: np.ndarray, heading: float,
+                elevation: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Newton on (heading, elevation) from a first guess, to a first bounce on `target` past the net."""
         x = np.array([heading, elevation])
         for _ in range(_AIM_MAX_ITER):
-            vel = self.velocity(speed, *x)
-            bounce = self.first_bounce(start, vel, omega, _MAX_FLIGHT)
+            launch = shot.at(*x)
+            bounce = self.first_bounce(start, *launch)
             if bounce is None:
                 return None
             miss = bounce - target
@@ -184,7 +190,7 @@ class RallyGun:
             for j in range(2):
                 dx = x.copy()
                 dx[j] += _AIM_STEP
-                moved = self.first_bounce(start, self.velocity(speed, *dx), omega, _MAX_FLIGHT)
+                moved = self.first_bounce(start, *shot.at(*dx))
                 if moved is None:
                     return None
                 jac[:, j] = (moved - bounce) / _AIM_STEP
@@ -194,10 +200,18 @@ class RallyGun:
                 return None
         else:
             return None
-        crossing = ballistics.plane_crossing(start, vel, omega, self.model, 0.0, max_time=_MAX_FLIGHT, bounce=False)
-        if crossing is None or crossing.position[2] < self.net_top or bounce[1] >= 0.0:
-            return None
-        return vel
+        return launch if bounce[1] < 0.0 and self._clears_net(start, *launch) else None
+
+    def _clears_net(self, start: np.ndarray, vel: np.ndarray, omega: np.ndarray) -> bool:
+        """Whether the ball passes a radius above the net's top edge while within a radius of the net's plane
+        (where it could touch the edge): its centre that high where it enters and leaves that slab."""
+        r = self.model.radius
+        for plane_y in (r, -r):
+            crossing = ballistics.plane_crossing(start, vel, omega, self.model, plane_y, max_time=_MAX_FLIGHT,
+                                                 bounce=False)
+            if crossing is None or crossing.position[2] < self.net_top:
+                return False
+        return True
 
 
 def _record_to_state(record: dict, table_height: float, where: str) -> BallState:
