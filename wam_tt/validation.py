@@ -8,16 +8,14 @@ before and after the contact are the impact velocities themselves.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import mujoco
 import numpy as np
 
-from wam_tt import ballistics
 from wam_tt.config import Config
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
-from wam_tt.world.launcher import BallState
+from wam_tt.world.launcher import BallState, Launcher
 from wam_tt.world.sim import World
 
 #: a point beside the table where the ball flies freely (nothing to hit but the floor)
@@ -316,52 +314,23 @@ def track_events(track: Track, cfg: Config) -> TrackEvents:
     return TrackEvents(bounces, end_time, end_pos)
 
 
-# Rally balls toward the robot. No rally states are shipped (only the serves), so they are drawn from the published
-# statistics of DeepMind's real rally set (docs/real_table.md): speed log-normal with median 5.5 m/s and 5-95 %
-# 3.9-7.8 m/s, spin log-normal with median 54 rad/s and 95 % 104 rad/s, 37 % topspin (the rest backspin), the
-# spin axis tilted up to 40 deg toward sidespin. They leave the opponent's racket 0.2-0.8 m behind the far end,
-# 0.15-0.45 m above the table, aimed by the analytic model at a point of the robot's half, over the net.
-RALLY_SPEED_MEDIAN, RALLY_SPEED_P95 = 5.5, 7.8
-RALLY_SPIN_MEDIAN, RALLY_SPIN_P95 = 54.0, 104.0
-RALLY_TOPSPIN_SHARE = 0.37
-_Z95 = 1.6449
-
-
 def rally_states(n: int, cfg: Config, seed: int = 0) -> list[BallState]:
-    """`n` rally balls toward the robot with the statistics above (world frame), reproducible from `seed`."""
-    rng = np.random.default_rng(seed)
-    model = dataclasses.replace(ballistics.from_config(cfg), table_cor=0.97, table_friction=0.1)
+    """`n` rally balls toward the robot (world frame): the rally launcher's balls (world.launcher.RallyGun) of
+    trial seeds `seed`, `seed + 1`, ... in the world `cfg`, with its speed and spin statistics (the published ones
+    of DeepMind's real rally set by default; no rally states are shipped, only the serves).
+
+    Where they start and bounce is the comparison's own: from the opponent's racket 0.2-0.8 m behind the far end,
+    0.15-0.45 m above the table, to a first bounce in the middle of the robot's half (|x| <= 0.6 m, 0.3-1.1 m from
+    the net), so that each reaches the robot's end after one bounce. Balls that bounce just behind the net arrive
+    steeply against their slip, where the two contact models part by design (docs/real_table.md)."""
     t = cfg.table
-    net_top = t.height + t.net_height + cfg.ball.radius
-    elevations = np.radians(np.arange(-20.0, 40.0, 0.5))
-    states: list[BallState] = []
-    while len(states) < n:
-        speed = RALLY_SPEED_MEDIAN * math.exp(rng.normal() * math.log(RALLY_SPEED_P95 / RALLY_SPEED_MEDIAN) / _Z95)
-        spin = RALLY_SPIN_MEDIAN * math.exp(rng.normal() * math.log(RALLY_SPIN_P95 / RALLY_SPIN_MEDIAN) / _Z95)
-        tilt = math.radians(rng.uniform(-40.0, 40.0))
-        sign = 1.0 if rng.random() < RALLY_TOPSPIN_SHARE else -1.0   # +x is topspin for a ball moving to -y
-        omega = sign * spin * np.array([math.cos(tilt), 0.0, math.sin(tilt)])
-        start = np.array([rng.uniform(-0.5, 0.5), t.length / 2 + rng.uniform(0.2, 0.8),
-                          t.height + rng.uniform(0.15, 0.45)])
-        target = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-1.1, -0.3)])
-        heading = target - start[:2]
-        heading /= np.linalg.norm(heading)
-        best = None
-        for elevation in elevations:
-            vel = speed * np.array([math.cos(elevation) * heading[0], math.cos(elevation) * heading[1],
-                                    math.sin(elevation)])
-            crossing = ballistics.plane_crossing(start, vel, omega, model, 0.0, max_time=1.5, bounce=False)
-            if crossing is None or crossing.position[2] < net_top:
-                continue
-            first = ballistics.propagate_state(start, vel, omega, 1.5, model)[3]
-            if not first or not -t.length / 2 < first[0].position[1] < -0.1:
-                continue
-            miss = np.linalg.norm(first[0].position[:2] - target)
-            if best is None or miss < best[0]:
-                best = (miss, vel)
-        if best is not None and best[0] < 0.1:
-            states.append(BallState(pos=start, vel=best[1], spin=omega))
-    return states
+    far_end = t.length / 2
+    launcher = dataclasses.replace(
+        cfg.launcher, mode="rally",
+        rally_start_min=(-0.5, far_end + 0.2, t.height + 0.15), rally_start_max=(0.5, far_end + 0.8, t.height + 0.45),
+        rally_bounce_min=(-0.6, -1.1), rally_bounce_max=(0.6, -0.3))
+    gun = Launcher(launcher, cfg)
+    return [gun.sample(s) for s in range(seed, seed + n)]
 
 
 #: the identified model's ball-table contact and the solver options it was identified with (MuJoCo defaults)
