@@ -9,10 +9,11 @@ import tomllib
 import numpy as np
 import pytest
 
-from wam_tt import ballistics, belief
+from wam_tt import ballistics, belief, validation
 from wam_tt.config import Config, ConfigError, load
 from wam_tt.package_data import PACKAGE_DIR
 from wam_tt.world.launcher import Launcher, RallyGun, trial_rng
+from wam_tt.world.sim import World
 
 REAL_BALLS = PACKAGE_DIR / "configs" / "real_balls.toml"
 REAL_TABLE = PACKAGE_DIR / "configs" / "real_table.toml"
@@ -96,6 +97,23 @@ def test_each_ball_clears_the_net_and_bounces_first_where_it_was_aimed(draws):
         assert near_net.any() and np.all(track.positions[near_net, 2] >= net_top + cfg.ball.radius - 1e-3)
 
 
+def test_in_mujoco_the_balls_clear_the_net_and_bounce_where_aimed(draws):
+    """Ground truth from the world's own physics: rolled out in the MuJoCo scene (arm parked), the ball touches
+    nothing but the table and bounces first within 2 cm of the drawn point (the rollout stops at y = -1.25 m, so
+    bounces nearer the end line than that are left out)."""
+    cfg, balls = draws
+    world = World(cfg)
+    checked = 0
+    for ball, target in balls[:40]:
+        track = validation.roll_world(world, ball)
+        assert not track.touched, track.touched
+        if target[1] > validation.ROBOT_END_Y + 0.05:
+            first = validation.track_events(track, cfg).bounces[0]
+            assert np.hypot(*(first.point - target)) < 0.02
+            checked += 1
+    assert checked >= 30
+
+
 def test_first_bounces_spread_over_the_robot_half(draws):
     """Across the table uniformly (each speed reaches every x); along it over the whole half, from the net to the
     end line. Along the table the spread is what each speed can reach, so its ends are thinner than uniform: a
@@ -177,7 +195,7 @@ def test_bad_rally_keys_are_refused_naming_the_key(override, key):
 def test_a_bad_rally_key_on_the_command_line_is_one_line_and_exit_2(tmp_path):
     run = subprocess.run([sys.executable, "-m", "wam_tt", "eval", "--config", str(REAL_BALLS), "--trials", "1",
                           "--set", "launcher.rally_speed_p95=5.0", "--out", str(tmp_path / "out")],
-                         capture_output=True, text=True, timeout=120)
+                         check=False, capture_output=True, text=True, timeout=120)
     assert run.returncode == 2
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "launcher.rally_speed_p95" in lines[0]
