@@ -165,9 +165,9 @@ class LauncherConfig:
     rally_spin_tilt: float = _spec(40.0, lo=0.0, hi=90.0,
                                    doc="spin axis tilted uniformly up to this far from the pure top/backspin axis "
                                        "toward sidespin [deg]")
-    # the start box reaches from 0.4 m behind the far end to halfway over the far half: measured, a ball slower
-    # than 4.5 m/s that starts behind the far end cannot reach the robot's half over the net (the short balls of
-    # a rally are hit over the table)
+    # the start box reaches from 0.4 m behind the far end to halfway over the far half: measured, from 0.2-0.8 m
+    # behind the far end a 4.5 m/s ball reaches the robot's half over the net from 5-8 % of the start and bounce
+    # points, a 3.9 m/s one (the 5th percentile) from none (the short balls of a rally are hit over the table)
     rally_start_min: tuple[float, float, float] = _spec((-0.5, 0.8, 0.91),
                                                         doc="start box at the far end (the opponent's racket), "
                                                             "low corner [m]")
