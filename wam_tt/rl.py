@@ -166,7 +166,8 @@ class TableTennisTask(composer.Task):
         world.set_truth(truth)
         if self.scenario == "hanging":
             scene_mod.place_string(world.model, *hanging_ball(self.cfg, seed))
-        world.reset(initial_ball(self.cfg, self.scenario, seed, self._ball_states), self._rest)
+        world.reset(initial_ball(self.cfg, self.scenario, seed, self._ball_states, truth.world_config(self.cfg)),
+                    self._rest)
         self._rig = make_rig(self.cfg, camera_rng(seed), truth.cameras)
         self._ball_before = world.ball_position()
         self._in_flight = DelayLine()
