@@ -116,9 +116,9 @@ class RallyGun:
     draw: when the start and bounce point cannot be joined at that speed (a slow ball cannot reach the far end of
     the robot's half; a fast one cannot drop just behind the net), both are drawn again, so the speed and spin
     statistics are the configured ones and the bounce points spread over what each speed can reach (thinner near
-    the net and the end line than a uniform spread). Only a speed no pair fits in `_GEOMETRY_TRIES` draws (the
-    slowest balls, below about 3.5 m/s from the default start box) is drawn again.
-    """
+    the net and the end line than a uniform spread). Only a speed no pair fits in `_GEOMETRY_TRIES` draws is drawn
+    again: measured from the default start box, three in four of the balls at 3 m/s (0.2 % of the default speeds lie
+    below), none at 3.9 m/s."""
 
     def __init__(self, cfg: LauncherConfig, world: Config):
         self.cfg = cfg
