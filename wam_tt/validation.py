@@ -12,6 +12,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from wam_tt import ballistics
 from wam_tt.config import Config
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
@@ -316,21 +317,30 @@ def track_events(track: Track, cfg: Config) -> TrackEvents:
 
 def rally_states(n: int, cfg: Config, seed: int = 0) -> list[BallState]:
     """`n` rally balls toward the robot (world frame): the rally launcher's balls (world.launcher.RallyGun) of
-    trial seeds `seed`, `seed + 1`, ... in the world `cfg`, with its speed and spin statistics (the published ones
-    of DeepMind's real rally set by default; no rally states are shipped, only the serves).
+    trial seeds from `seed` on, in the world `cfg`, with its speed and spin statistics (the published ones of
+    DeepMind's real rally set by default; no rally states are shipped, only the serves).
 
     Where they start and bounce is the comparison's own: from the opponent's racket 0.2-0.8 m behind the far end,
     0.15-0.45 m above the table, to a first bounce in the middle of the robot's half (|x| <= 0.6 m, 0.3-1.1 m from
-    the net), so that each reaches the robot's end after one bounce. Balls that bounce just behind the net arrive
-    steeply against their slip, where the two contact models part by design (docs/real_table.md)."""
+    the net); and a seed whose ball would bounce a second time on the table (the analytic model's flight: a slow
+    short ball) is passed over, so that each reaches the robot's end after one bounce. The second bounce is the
+    serves' part of the comparison; balls that bounce just behind the net arrive steeply against their slip,
+    where the two contact models part by design (docs/real_table.md)."""
     t = cfg.table
     far_end = t.length / 2
     launcher = dataclasses.replace(
         cfg.launcher, mode="rally",
         rally_start_min=(-0.5, far_end + 0.2, t.height + 0.15), rally_start_max=(0.5, far_end + 0.8, t.height + 0.45),
         rally_bounce_min=(-0.6, -1.1), rally_bounce_max=(0.6, -0.3))
-    gun = Launcher(launcher, cfg)
-    return [gun.sample(s) for s in range(seed, seed + n)]
+    gun, model = Launcher(launcher, cfg), ballistics.from_config(cfg)
+    states: list[BallState] = []
+    s = seed
+    while len(states) < n:
+        ball = gun.sample(s)
+        s += 1
+        if len(ballistics.propagate_state(ball.pos, ball.vel, ball.spin, 2.0, model)[3]) == 1:
+            states.append(ball)
+    return states
 
 
 #: the identified model's ball-table contact and the solver options it was identified with (MuJoCo defaults)
