@@ -570,16 +570,12 @@ def _solid_in_box(cfg: Config, lo: tuple[float, ...], hi: tuple[float, ...]) -> 
 def _check_launcher(cfg: Config) -> None:
     launcher = cfg.launcher
     for lo_key, hi_key in (("position_min", "position_max"), ("velocity_min", "velocity_max"),
-                           ("spin_min", "spin_max")):
+                           ("spin_min", "spin_max"), ("rally_start_min", "rally_start_max"),
+                           ("rally_bounce_min", "rally_bounce_max")):
         lo, hi = getattr(launcher, lo_key), getattr(launcher, hi_key)
         if any(a > b for a, b in zip(lo, hi)):
             raise ConfigError(f"launcher.{lo_key}: must not exceed launcher.{hi_key} in any component")
-    if launcher.position_min[2] <= LAUNCHER_MIN_HEIGHT:
-        raise ConfigError(f"launcher.position_min: z = {launcher.position_min[2]:g} m is too low: the ball gun stands "
-                          f"on the floor and shoots from at least {LAUNCHER_MIN_HEIGHT:g} m up")
-    solid = _solid_in_box(cfg, launcher.position_min, launcher.position_max)
-    if solid:
-        raise ConfigError(f"launcher.position_min, launcher.position_max: balls would start inside the {solid}")
+    _check_start_box(cfg, "position_min", "position_max")
     for lo_key, hi_key, bound, unit in (("velocity_min", "velocity_max", MAX_BALL_SPEED, "m/s"),
                                         ("spin_min", "spin_max", MAX_BALL_SPIN, "rad/s")):
         lo, hi = getattr(launcher, lo_key), getattr(launcher, hi_key)
@@ -591,29 +587,33 @@ def _check_launcher(cfg: Config) -> None:
     _check_rally(cfg)
 
 
+def _check_start_box(cfg: Config, lo_key: str, hi_key: str) -> None:
+    """Balls start above the gun's lowest barrel and clear of the table and the net."""
+    lo, hi = getattr(cfg.launcher, lo_key), getattr(cfg.launcher, hi_key)
+    if lo[2] <= LAUNCHER_MIN_HEIGHT:
+        raise ConfigError(f"launcher.{lo_key}: z = {lo[2]:g} m is too low: the ball gun stands on the floor and "
+                          f"shoots from at least {LAUNCHER_MIN_HEIGHT:g} m up")
+    solid = _solid_in_box(cfg, lo, hi)
+    if solid:
+        raise ConfigError(f"launcher.{lo_key}, launcher.{hi_key}: balls would start inside the {solid}")
+
+
 def _check_rally(cfg: Config) -> None:
-    """The rally mode's statistics and boxes: percentiles above medians, boxes the right way round; in rally mode a
-    start box on the opponent's side of the net clear of the solids, a first-bounce box on the robot's half."""
+    """The rally mode's statistics and boxes (their order is checked with the other ranges): percentiles above
+    medians; in rally mode a start box on the opponent's side of the net clear of the solids, a first-bounce box
+    on the robot's half."""
     launcher, t = cfg.launcher, cfg.table
     for what in ("speed", "spin"):
         median, p95 = getattr(launcher, f"rally_{what}_median"), getattr(launcher, f"rally_{what}_p95")
         if p95 <= median:
             raise ConfigError(f"launcher.rally_{what}_p95: {p95:g} must exceed launcher.rally_{what}_median "
                               f"({median:g})")
-    for lo_key, hi_key in (("rally_start_min", "rally_start_max"), ("rally_bounce_min", "rally_bounce_max")):
-        if any(a > b for a, b in zip(getattr(launcher, lo_key), getattr(launcher, hi_key))):
-            raise ConfigError(f"launcher.{lo_key}: must not exceed launcher.{hi_key} in any component")
     if launcher.mode != "rally":
         return   # the boxes are only placed in the scene when they are used
     if launcher.rally_start_min[1] <= 0.0:
         raise ConfigError(f"launcher.rally_start_min: y = {launcher.rally_start_min[1]:g} m is not on the opponent's "
                           "side of the net (must be > 0)")
-    if launcher.rally_start_min[2] <= LAUNCHER_MIN_HEIGHT:
-        raise ConfigError(f"launcher.rally_start_min: z = {launcher.rally_start_min[2]:g} m is too low (must be > "
-                          f"{LAUNCHER_MIN_HEIGHT:g} m)")
-    solid = _solid_in_box(cfg, launcher.rally_start_min, launcher.rally_start_max)
-    if solid:
-        raise ConfigError(f"launcher.rally_start_min, launcher.rally_start_max: balls would start inside the {solid}")
+    _check_start_box(cfg, "rally_start_min", "rally_start_max")
     (x_lo, y_lo), (x_hi, y_hi) = launcher.rally_bounce_min, launcher.rally_bounce_max
     if x_lo < -t.width / 2 or x_hi > t.width / 2 or y_lo < -t.length / 2 or y_hi > 0.0:
         raise ConfigError(f"launcher.rally_bounce_min, launcher.rally_bounce_max: the first-bounce box must lie on "
