@@ -158,20 +158,21 @@ class RallyGun:
         bounce at its distance; from each bracket, flattest (the drive) first, then the lob, Newton on heading and
         elevation puts the bounce on the target until one clears the net."""
         heading = math.atan2(target[0] - start[0], start[1] - target[1])
-        # y of each elevation's first bounce: +inf short of the net (it bounced on the far half), -inf long (none)
-        land_y = np.empty(len(_ELEVATIONS))
-        for i, elevation in enumerate(_ELEVATIONS):
+        # y of each elevation's first bounce: +inf short of the net (it bounced on the far half), -inf long (none);
+        # scanned upward, each bracket refined as soon as it is found (most balls are drives: a few elevations)
+        previous = None
+        for elevation in _ELEVATIONS:
             bounce = self.first_bounce(start, *shot.at(heading, elevation))
-            land_y[i] = -np.inf if bounce is None else (np.inf if bounce[1] > 0.0 else bounce[1])
-        for i in range(1, len(_ELEVATIONS)):
-            y0, y1 = land_y[i - 1], land_y[i]
-            if (y0 > target[1]) == (y1 > target[1]) or not (np.isfinite(y0) or np.isfinite(y1)):
-                continue
-            f = (y0 - target[1]) / (y0 - y1) if np.isfinite(y0) and np.isfinite(y1) else 0.5
-            elevation = _ELEVATIONS[i - 1] + f * (_ELEVATIONS[i] - _ELEVATIONS[i - 1])
-            launch = self._refine(start, shot, target, heading, elevation)
-            if launch is not None:
-                return launch
+            land_y = -math.inf if bounce is None else (math.inf if bounce[1] > 0.0 else float(bounce[1]))
+            if previous is not None and (previous[1] > target[1]) != (land_y > target[1]):
+                (e0, y0), y1 = previous, land_y
+                finite = math.isfinite(y0) and math.isfinite(y1)
+                if finite or math.isfinite(y0) or math.isfinite(y1):
+                    f = (y0 - target[1]) / (y0 - y1) if finite else 0.5
+                    launch = self._refine(start, shot, target, heading, e0 + f * (elevation - e0))
+                    if launch is not None:
+                        return launch
+            previous = (elevation, land_y)
         return None
 
     def _refine(self, start: np.ndarray, shot: _Shot, target: np.ndarray, heading: float,
