@@ -25,10 +25,10 @@ from typing import NamedTuple
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from make_demonstration import make  # noqa: E402
+from make_demonstration import make
 
-from wam_tt.config import Config, load  # noqa: E402
-from wam_tt.strategy.demonstration import Demonstration  # noqa: E402
+from wam_tt.config import Config, load
+from wam_tt.strategy.demonstration import Demonstration
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -39,6 +39,7 @@ class StrikeSpec(NamedTuple):
     plane_offset: float                       # hitting plane in front of the mount [m]
     velocity: tuple[float, float, float]      # the nominal ball's launch velocity [m/s] (launcher box centre)
     source: str = "launcher"                  # or "serves": the median real serve is the nominal ball
+    table: str | None = None                  # a shipped config whose ball and table the nominal ball flies in
 
 
 #: the launcher's default position and spin box centre the nominal balls; their velocities aim them
@@ -50,7 +51,8 @@ STRIKES = (
     StrikeSpec("far_right", "forehand far to the right", 0.45, (1.0, -5.2, 3.35)),
     StrikeSpec("short", "a short ball taken over the table", 0.8, (0.0, -4.0, 3.2)),
     StrikeSpec("high", "a high ball taken late", 0.2, (0.0, -4.8, 4.1)),
-    StrikeSpec("serve", "the return of a serve, over the table", 0.7, (0.0, 0.0, 0.0), "serves"),
+    # the serves were measured on the identified real table: the teacher's serve bounces there
+    StrikeSpec("serve", "the return of a serve, over the table", 0.7, (0.0, 0.0, 0.0), "serves", "identified_table"),
 )
 
 
@@ -60,7 +62,11 @@ def demonstrate(cfg: Config, strike: StrikeSpec) -> Demonstration:
     spread = np.array([0.05, 0.1, 0.05])
     launcher = dataclasses.replace(cfg.launcher, velocity_min=tuple(v - spread), velocity_max=tuple(v + spread))
     strategy = dataclasses.replace(cfg.strategy, plane_y=mount_y + strike.plane_offset, library=())
-    return make(cfg.replace(launcher=launcher, strategy=strategy), strike.source, back_at_rest=True)
+    cfg = cfg.replace(launcher=launcher, strategy=strategy)
+    if strike.table:
+        physics = load(strike.table)
+        cfg = cfg.replace(ball=physics.ball, table=physics.table)
+    return make(cfg, strike.source, back_at_rest=True)
 
 
 def plot(demos: dict[str, Demonstration], cfg: Config, path: Path) -> None:
@@ -95,8 +101,7 @@ def plot(demos: dict[str, Demonstration], cfg: Config, path: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, action="append", default=None,
-                        help="configuration (mount, rest posture); again for a world file on top (the serves "
-                             "were measured on configs/real_table.toml)")
+                        help="configuration (mount, rest posture); repeatable")
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "demos")
     parser.add_argument("--figure", type=Path, default=ROOT / "out" / "strike_library.png")
     parser.add_argument("--rest", action="store_true",

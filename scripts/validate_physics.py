@@ -20,7 +20,7 @@ height and time at y = -1.2 m; velocity ratios through each bounce), the restitu
 table, and the identified contact put as it is into our scene, the alternative that was not chosen.
 
     python scripts/validate_physics.py [--config FILE] [--out DIR] [--json]
-    python scripts/validate_physics.py --against-identified [--config configs/real_table.toml] [--rally 500]
+    python scripts/validate_physics.py --against-identified [--config configs/identified_table.toml] [--rally 500]
         [--serves N] [--out out/real_table]
 
 Writes DIR/physics_validation.png (or DIR/real_table_trajectories.png and DIR/real_table_errors.png) and prints a

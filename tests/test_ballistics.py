@@ -517,7 +517,7 @@ def test_real_table_belief_bounces_real_serves_as_the_identified_model():
     from wam_tt import config, validation
     from wam_tt.world.launcher import load_ball_states
 
-    cfg = config.load(REAL_TABLE_ROOT / "configs" / "real_table.toml")
+    cfg = config.load(REAL_TABLE_ROOT / "configs" / "identified_table.toml")
     belief = bl.from_config(cfg)
     model = validation.identified_model(cfg)
     data = mujoco.MjData(model)

@@ -14,7 +14,9 @@ from wam_tt.package_data import CONFIGS_DIR
 # strike is as planned to a few per cent; in the realistic one the arm's unmodelled friction, inertials, delay and
 # torque constants and the ball's and cameras' errors widen them (docs/realism.md: over 500 launcher trials the
 # median speed error goes from 1.6 to 3.3 %, its p95 from 3.7 to 15 %, the prediction's median from 0.95 to 1.6 cm)
-WORLDS = {"ideal": (CONFIGS_DIR / "ideal.toml", 0.1, 10.0, 0.03), "realistic": (None, 0.3, 12.0, 0.045)}
+# the realistic world's table differs from the belief (restitution and friction): a ball hit 0.15-0.2 s after its
+# bounce, as the chosen hitting point takes the launcher's, is predicted to within about 7 cm
+WORLDS = {"ideal": (CONFIGS_DIR / "ideal.toml", 0.1, 10.0, 0.03), "realistic": (None, 0.3, 12.0, 0.08)}
 
 
 @pytest.mark.parametrize("world", WORLDS)
@@ -31,7 +33,8 @@ def test_launcher_balls_are_returned_within_the_mpi_limits(seed, world):
     assert result.prediction_error_m < max_prediction_error
     assert extra["peak_joint_speed"] <= 10.0 and extra["peak_desired_joint_acceleration"] <= 200.0
     assert extra["joint_limit_violation_rad"] == 0.0 and extra["torque_saturation"] < 0.05
-    assert extra["stages"][:4] == ["await", "swing_back", "strike", "follow_through"]
+    # the strike starts from the rest posture: a swing back only where the plan moves the strike's start
+    assert [s for s in extra["stages"] if s != "swing_back"][:3] == ["await", "strike", "follow_through"]
     # the recorded episode agrees with the verdict: the true ball ends on the far half
     assert episode.ball_pos[-1][1] > 0
     # the filter tracked the ball it never saw directly: its estimate follows the true ball
@@ -144,16 +147,16 @@ def test_a_ball_that_would_not_bounce_on_the_robots_half_is_flagged_long():
                      )[0].extra["long_ball"] is None
 
 
-def test_a_long_serve_bouncing_at_the_plane_is_hit_on_a_plane_behind_it():
-    """Serve 826 bounces at y = -0.86 m, just before the hitting plane (-0.9 m): there it is at the table and on
-    the plane nearer the table it is still falling; on the fallback plane behind (-1.1 m) it has risen again.
-    In the world the brain believes: a marginal ball, which the realistic cameras' errors may cost."""
-    cfg = load(CONFIGS_DIR / "serves.toml", ['realism.profile="ideal"'])
-    result, _ = run_trial(cfg, "replay", 826)
+def test_a_ball_out_of_reach_on_the_fixed_plane_is_hit_on_a_fallback_plane():
+    """With the fixed virtual hitting plane (the MPI setup, configs/mpi_plane.toml) a slower ball (4.2-4.6 m/s)
+    can be out of reach where it crosses the plane; the planes nearer and farther (strategy.fallback_plane_offset)
+    catch it. Launcher seed 3 (measured): returned with the fallback planes, no plan at all without them."""
+    cfg = load([CONFIGS_DIR / "mpi_plane.toml", CONFIGS_DIR / "ideal.toml"],
+               ["launcher.velocity_min=[-0.3,-4.6,3.0]", "launcher.velocity_max=[0.3,-4.2,3.4]"])
+    result, _ = run_trial(cfg, "launcher", 3)
     assert result.returned
-    # without the planes to fall back on, the robot never gets a plan for it
     bare = cfg.replace(strategy=dataclasses.replace(cfg.strategy, fallback_plane_offset=0.0))
-    result, _ = run_trial(bare, "replay", 826)
+    result, _ = run_trial(bare, "launcher", 3)
     assert result.extra["plans"] == 0 and not result.hit
 
 

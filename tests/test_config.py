@@ -187,8 +187,10 @@ def test_later_config_files_override_the_keys_they_set(tmp_path):
     assert C.load([second, first]).table.cor == 0.9
 
 
-def test_the_serves_setup_on_the_real_table_is_serves_with_the_real_tables_keys():
-    combined = C.load(["serves", "real_table"])
-    by_hand = C.load("serves", ["table.cor=0.97", "table.friction=0.1", "ball.buoyancy=false",
-                                "realism.table_cor=[0.955, 0.985]", "realism.table_friction=[0.05, 0.15]"])
-    assert combined == by_hand and combined != C.load("serves")
+def test_the_serves_world_is_the_real_table():
+    """Both world-only files describe the table the serves were measured on, and only its truth."""
+    assert C.load("serves") == C.load("real_table")
+    assert C.load("real_table") == C.load(None, ["realism.table_cor=[0.955, 0.985]",
+                                                 "realism.table_friction=[0.05, 0.15]"])
+
+

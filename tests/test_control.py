@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from wam_tt import config
+from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.demonstration import eval_quintic, quintic_coefficients
@@ -22,7 +23,8 @@ PARKED_BALL = BallState(pos=np.array([4.0, 4.0, 0.02]), vel=np.zeros(3), spin=np
 
 @pytest.fixture(scope="module")
 def cfg():
-    return config.from_dict({})
+    # the arm as the MPI player mounted it, far from the table: the strokes below meet nothing
+    return config.load(CONFIGS_DIR / "mpi_plane.toml")
 
 
 @pytest.fixture(scope="module")

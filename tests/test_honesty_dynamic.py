@@ -142,8 +142,7 @@ def _record(monkeypatch, cfg, scenario: str, seed: int) -> tuple[belief.RobotSta
 def _replay(cfg, scenario: str, recorded: tuple[belief.RobotState, list[tuple]]) -> np.ndarray:
     state, calls = recorded
     cfg = episode.scenario_config(cfg, scenario)
-    brain = Brain(belief.of(cfg), episode.load_demonstration(cfg.strategy.demonstration, cfg.robot.model),
-                  belief.task_of(cfg, scenario), state=state)
+    brain = Brain(belief.of(cfg), episode.strike_library(cfg), belief.task_of(cfg, scenario), state=state)
     return np.array([brain.tick(t, q.copy(), None if qd is None else qd.copy(), copy.deepcopy(frames))
                      for t, q, qd, frames, _ in calls])
 

@@ -146,7 +146,7 @@ def _demonstration_probes(tmp: Path) -> list[tuple[Path, str]]:
 def test_the_shipped_demonstrations_load_and_fit_the_arm():
     from wam_tt.config import arm_joints
 
-    for name in ("forehand.npz", "forehand_serve.npz"):
+    for name in ("forehand_mpi.npz", *(Path(p).name for p in Config().strategy.library)):
         demo = demonstration.load(DEMO.parent / name, arm_joints("wam"))
         assert demo.q.shape == (len(demo.t), 7)
 

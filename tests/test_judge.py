@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from wam_tt.config import Config
+from wam_tt.config import load
+from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.robot.control import InverseDynamicsController
 from wam_tt.robot.model import RobotModel
 from wam_tt.world.judge import Event, Judge, Referee
@@ -13,7 +14,9 @@ from wam_tt.world.sim import World
 
 @pytest.fixture(scope="module")
 def rig():
-    cfg = Config()
+    # the racket held still where the MPI setup rests it, 0.7 m behind the table's end: the shots below are
+    # measured from there
+    cfg = load(CONFIGS_DIR / "mpi_plane.toml")
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
     return cfg, World(cfg), robot
 

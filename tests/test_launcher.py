@@ -36,9 +36,11 @@ def _touches(geom_pairs, a, b):
 @pytest.mark.parametrize("config_file", [None, "fast_topspin.toml"])
 def test_launcher_balls_bounce_once_on_the_robot_half_and_reach_the_hitting_area(config_file):
     """Ground truth from MuJoCo: like the MPI ball gun, balls clear the net, bounce once on the robot's half
-    and arrive in front of the robot (y = -2.22, 0.3 m in front of its base) at a height the arm can reach.
-    So do the fast topspin balls that learning is shown on (configs/fast_topspin.toml): 13-13.5 m/s."""
-    cfg = load(PACKAGE_DIR / "configs" / config_file) if config_file else Config()
+    and arrive behind the table (y = -2.22, where the MPI setup hits them) at a height an arm can reach.
+    So do the fast topspin balls that learning is shown on (configs/fast_topspin.toml): 13-13.5 m/s. (The arm is
+    mounted as the MPI setup has it, out of the balls' way with its joints at zero.)"""
+    mpi = PACKAGE_DIR / "configs" / "mpi_plane.toml"
+    cfg = load([mpi, PACKAGE_DIR / "configs" / config_file] if config_file else mpi)
     if config_file:
         assert 13.0 <= np.linalg.norm(cfg.launcher.velocity_min[1:]) and cfg.launcher.spin_min[0] >= 90
     world = World(cfg)

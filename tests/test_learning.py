@@ -16,6 +16,7 @@ from wam_tt import evaluation, learning
 from wam_tt.cli import app
 from wam_tt.config import load
 from wam_tt.episode import run_trial
+from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.primitives.power import PoWER
 from wam_tt.strategy.strike_primitive import PrimitiveError, StrikePrimitive, load_primitive
 
@@ -58,7 +59,8 @@ def test_a_primitive_file_round_trips_and_rejects_bad_files(tmp_path):
 
 
 def test_the_imitated_primitive_as_a_file_plays_the_same_trial_and_another_shape_does_not():
-    cfg = load()
+    # a learned primitive plays alone, on its demonstration: the same trial as that demonstration's strike alone
+    cfg = load(overrides=["strategy.library=[]"])
     imitated = learning.imitated_primitive(cfg)
     plain, _ = run_trial(cfg, "launcher", 4)
     same, _ = run_trial(cfg, "launcher", 4, primitive=imitated)
@@ -218,7 +220,8 @@ def test_a_primitive_file_that_does_not_fit_stops_trial_and_eval_with_one_line(t
 def test_learning_recovers_a_strike_too_short_to_return_the_ball(tmp_path):
     """Where the return depends on θ, PoWER finds it: a 0.25 s strike sends every launcher ball out (racket
     speed error ~90 %); learning the meta-parameters lengthens it until the held-out balls come back."""
-    spec = learning.make_learn_spec("launcher", 0, overrides=["strategy.strike_time=0.25"], rollouts=20, batch=10,
+    spec = learning.make_learn_spec("launcher", 0, CONFIGS_DIR / "mpi_plane.toml",
+                                    overrides=["strategy.strike_time=0.25"], rollouts=20, batch=10,
                                     trials_per_rollout=1, heldout=10, meta=True)
     result = learning.learn(spec, tmp_path / "short", evaluation.LocalBackend(2))
     s = result.summary

@@ -72,7 +72,7 @@ def outside_env() -> dict[str, str]:
 def test_wheel_holds_the_package_data(wheel):
     expected = tracked_package_data()
     # the files the program opens by default, named so that a change of layout cannot empty both sides at once
-    assert {"wam_tt/models/wam/wam.xml", "wam_tt/models/demos/forehand.npz", "wam_tt/models/demos/forehand_serve.npz",
+    assert {"wam_tt/models/wam/wam.xml", "wam_tt/models/demos/forehand.npz", "wam_tt/models/demos/serve.npz",
             "wam_tt/configs/default.toml", "wam_tt/configs/serves.toml", "wam_tt/data/real_serves.json",
             "wam_tt/data/README.md"} <= expected
     with zipfile.ZipFile(wheel) as zf:
@@ -119,7 +119,7 @@ def test_config_option_takes_a_shipped_config_by_name(tmp_path, monkeypatch):
     for name in ("serves", "serves.toml"):
         cfg = config.load(name)
         assert cfg != config.Config()
-        assert cfg.table.cor == shipped["table"]["cor"]
+        assert list(cfg.realism.table_cor) == shipped["realism"]["table_cor"]
 
 
 def test_a_file_in_the_working_directory_wins_over_a_shipped_name(tmp_path, monkeypatch):

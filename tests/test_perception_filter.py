@@ -12,6 +12,7 @@ import pytest
 
 from wam_tt import ballistics, belief, config
 from wam_tt.camera_model import Frame
+from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.perception import BallFilter, Point3, Tracker
 from wam_tt.world.launcher import Launcher
 
@@ -34,8 +35,9 @@ def bench():
 
 @pytest.fixture(scope="module")
 def cfg():
-    # the filter against MuJoCo in the world the brain believes (the realistic one's figures: bench_perception)
-    return config.from_dict({"realism": {"profile": "ideal"}})
+    # the filter against MuJoCo in the world the brain believes (the realistic one's figures: bench_perception),
+    # the arm mounted as the MPI setup has it, behind the plane the flights are predicted to (y = -2.0 m)
+    return config.load(CONFIGS_DIR / "mpi_plane.toml", ['realism.profile="ideal"'])
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,7 @@ from wam_tt.world.sim import World
 
 REAL_BALLS = PACKAGE_DIR / "configs" / "real_balls.toml"
 REAL_TABLE = PACKAGE_DIR / "configs" / "real_table.toml"
+SERVES = PACKAGE_DIR / "configs" / "serves.toml"
 N_DRAWS = 2000
 #: the standard normal's 95th percentile
 Z95 = 1.6448536269514722
@@ -46,7 +47,7 @@ def test_real_balls_file_sets_the_published_rally_statistics():
     assert c.rally_bounce_min == (-0.65, -1.37) and c.rally_bounce_max == (0.65, 0.0)
     # the same with the real table after it: the rally set was measured on that table
     both = load([REAL_BALLS, REAL_TABLE])
-    assert both.launcher == c and both.table.cor == 0.97
+    assert both.launcher == c and both.realism.table_cor == (0.955, 0.985)
 
 
 @pytest.mark.parametrize("what", ["speed", "spin"])
@@ -204,27 +205,18 @@ def test_a_bad_rally_key_on_the_command_line_is_one_line_and_exit_2(tmp_path):
 # ---------------------------------------------------------------------------------------------------------------
 # World-only files
 
-#: sections the brain never sees: belief.of builds the robot's side without them
-WORLD_SECTIONS = {"launcher", "realism"}
-#: sections of the physical truth that a world-only file may set: the ball, the table, the air and gravity. The
-#: robot's belief copies the configured ball and table (and gravity and air density) as they are: the nominal
-#: setup is what the robot is told, and the realistic world draws the truth around it (`realism`). So a key set
-#: here is the robot's belief as well as the world's: allowed where the robot is meant to know the table it plays
-#: on (the real table's restitution and friction are published with the data), and listed below key by key so
-#: that any other key reaching the belief from a world-only file fails.
-PHYSICAL_TRUTH = {"ball", "table", "physics"}
-#: the keys of configs/real_table.toml that reach the robot's belief (belief.of), by design of today's split
-REAL_TABLE_BELIEVED = {"ball.buoyancy", "table.cor", "table.friction"}
+#: the sections that are only the world's: the robot's belief (belief.of) takes nothing from them
+WORLD_SECTIONS = {"launcher", "realism", "trial", "hanging"}
 
 
 def _keys(path) -> set[str]:
     return {f"{section}.{key}" for section, table in tomllib.loads(path.read_text()).items() for key in table}
 
 
-@pytest.mark.parametrize("path", [REAL_TABLE, REAL_BALLS], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [REAL_TABLE, REAL_BALLS, SERVES], ids=lambda p: p.name)
 def test_world_only_files_set_no_robot_or_brain_key(path):
     sections = {key.split(".")[0] for key in _keys(path)}
-    assert sections <= WORLD_SECTIONS | PHYSICAL_TRUTH, sections - WORLD_SECTIONS - PHYSICAL_TRUTH
+    assert sections <= WORLD_SECTIONS, sections - WORLD_SECTIONS
 
 
 def _believed_keys(cfg: Config) -> set[str]:
@@ -239,7 +231,9 @@ def _believed_keys(cfg: Config) -> set[str]:
     return out
 
 
-def test_real_balls_reach_no_belief_and_the_real_table_only_its_published_contact():
-    assert _believed_keys(load(REAL_BALLS)) == set()
-    assert _believed_keys(load(REAL_TABLE)) == REAL_TABLE_BELIEVED
-    assert _believed_keys(load([REAL_BALLS, REAL_TABLE])) == REAL_TABLE_BELIEVED
+def test_world_only_files_reach_no_belief():
+    """Whatever the world-only files set, the robot believes what it believes with the default setup."""
+    for files in ([REAL_BALLS], [REAL_TABLE], [SERVES], [REAL_BALLS, REAL_TABLE]):
+        assert _believed_keys(load(files)) == set(), files
+
+

@@ -330,5 +330,9 @@ def test_the_real_table_draws_around_its_identified_contact():
     assert cfg.realism.table_cor == (0.955, 0.985) and cfg.realism.table_friction == (0.05, 0.15)
     draws = [physics_truth.draw(cfg, seed) for seed in range(50)]
     assert all(0.955 <= t.table_cor <= 0.985 and 0.05 <= t.table_friction <= 0.15 for t in draws)
-    assert cfg.realism.table_cor[0] < cfg.table.cor < cfg.realism.table_cor[1]
-    assert cfg.realism.table_friction[0] < cfg.table.friction < cfg.realism.table_friction[1]
+    # around the identified contact (configs/identified_table.toml), not around the robot's belief: the robot
+    # believes the ITTF table and learns this one's from the bounces it sees
+    identified = config_mod.load([REAL_TABLE_TOML.parent / "identified_table.toml"])
+    assert cfg.realism.table_cor[0] < identified.table.cor < cfg.realism.table_cor[1]
+    assert cfg.realism.table_friction[0] < identified.table.friction < cfg.realism.table_friction[1]
+    assert not cfg.realism.table_cor[0] < cfg.table.cor < cfg.realism.table_cor[1]

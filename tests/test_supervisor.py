@@ -55,9 +55,9 @@ def _supervisor(cfg, demo, planner, rest, demos=None):
 
 def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
     cfg, demo, robot, planner, rest = parts
-    plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
+    plan = _plan(planner, rest, 1.3, [0.1, -1.45, 1.05], [0.05, -2.5, 1.0])
     sup = _supervisor(cfg, demo, planner, rest)
-    trace = _run(sup, [(0.2, plan)], 3.0)
+    trace = _run(sup, [(0.2, plan)], 3.3)
     names = [s.name for s in sup.log.stages]
     assert names == ["await", "swing_back", "strike", "follow_through", "return", "await"]
     assert set(names) == set(STAGES)
@@ -77,10 +77,10 @@ def test_stages_in_order_and_the_primitive_reaches_the_plan(parts):
 
 def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
     cfg, demo, robot, planner, rest = parts
-    first = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
-    second = _plan(planner, rest, 1.01, [0.2, -2.0, 0.95], [0.1, -2.1, -1.6])
+    first = _plan(planner, rest, 1.3, [0.1, -1.45, 1.05], [0.05, -2.5, 1.0])
+    second = _plan(planner, rest, 1.31, [0.15, -1.45, 1.03], [0.07, -2.55, 0.95])
     sup = _supervisor(cfg, demo, planner, rest)
-    trace = _run(sup, [(0.2, first), (0.75, second)], 1.3)
+    trace = _run(sup, [(0.2, first), (0.95, second)], 1.6)
     q = np.array([row[2] for row in trace])
     qd = np.array([row[3] for row in trace])
     # steps of the desired position and velocity stay those of a smooth motion (|q̇| dt, |q̈| dt)
@@ -96,7 +96,7 @@ def test_retargeting_mid_strike_keeps_position_and_velocity_continuous(parts):
 
 def test_no_strike_without_time(parts):
     cfg, demo, _robot, planner, rest = parts
-    plan = _plan(planner, rest, 1.0, [0.1, -2.0, 1.0], [0.05, -2.0, -1.5])
+    plan = _plan(planner, rest, 1.0, [0.1, -1.45, 1.05], [0.05, -2.5, 1.0])
     late = dataclasses.replace(plan, time=0.1)   # offered when the hit is due in 0.1 s
     sup = _supervisor(cfg, demo, planner, rest)
     trace = _run(sup, [(0.0, late)], 0.3)

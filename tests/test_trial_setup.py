@@ -21,7 +21,7 @@ def test_brains_of_one_arm_share_one_robot_model_and_another_mount_gets_its_own(
     cfg = config.load(None, [])
     first, second = _brain(cfg), _brain(cfg)
     assert first.robot is second.robot
-    moved = _brain(config.load(None, ["robot.mount_pos=[0.1, -2.52, 1.67]"]))
+    moved = _brain(config.load(None, ["robot.mount_pos=[0.1, -1.8, 1.67]"]))
     assert moved.robot is not first.robot
     # the moved model is the moved arm: its racket is 0.1 m further along x at the same posture
     q = np.array(cfg.robot.rest_posture)

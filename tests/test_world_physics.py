@@ -169,7 +169,7 @@ def test_configured_racket_cor_is_what_the_ball_does():
 # out on real serves; its published normal COR is "about 0.97" and its friction 0.1.
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL_TABLE = config_mod.load(ROOT / "configs" / "real_table.toml")
+REAL_TABLE = config_mod.load(ROOT / "configs" / "identified_table.toml")
 IDENTIFIED_COR = 0.97
 
 

@@ -82,7 +82,7 @@ class BallConfig:
     drag_k: float = _spec(0.134, lo=0.0, hi=1.0, doc="k of a_drag = -k |v| v [1/m]")
     magnus: float = _spec(0.0076, lo=0.0, hi=0.05, doc="C_M of a_Magnus = C_M (w x v)")
     buoyancy: bool = _spec(True, doc="air buoyancy (1.5 % of the weight); off as in the identified real-table model, "
-                           "whose drag and Magnus were identified without it (configs/real_table.toml)")
+                           "whose drag and Magnus were identified without it (configs/identified_table.toml)")
 
 
 @dataclass(frozen=True)
@@ -116,13 +116,15 @@ class RacketConfig:
 class RobotConfig:
     model: str = _spec("wam", choices=("wam",), doc="arm model under models/")
     mount_pos: tuple[float, float, float] = _spec(
-        (0.0, -2.52, 1.67), doc="world position of DH frame 0 (J1/J2 intersection) [m]")
+        (0.0, -1.8, 1.67), doc="world position of DH frame 0 (J1/J2 intersection) [m]; 0.43 m behind the table's "
+                               "end, 0.91 m above it: it reaches short balls over the table and long ones behind it")
     mount_rpy: tuple[float, float, float] = _spec(
         (math.pi, 0.0, 0.0), lo=-2 * math.pi, hi=2 * math.pi,
         doc="mount orientation, roll-pitch-yaw about fixed x, y, z [rad]; roll pi hangs the arm from the ceiling")
     rest_posture: tuple[float, ...] = _spec(
-        (0.98, -0.88, -0.84, 1.74, -1.19, 0.11, 0.49),
-        doc="joint posture held while waiting [rad]; the racket 0.37 m in front of the base, face to the table")
+        (0.301, -0.973, -0.148, 1.806, -0.88, 0.301, 0.829),
+        doc="joint posture held while waiting [rad]: every strike of the library starts from it (scripts/"
+            "make_library.py --rest)")
     kp: tuple[float, ...] = _spec((200.0, 300.0, 100.0, 100.0, 10.0, 10.0, 2.5), lo=0.0,
                                   doc="PD stiffness [N m/rad] (MPI SL defaults)")
     kd: tuple[float, ...] = _spec((7.0, 15.0, 5.0, 2.5, 0.3, 0.3, 0.05), lo=0.0, doc="PD damping [N m s/rad]")
@@ -180,13 +182,19 @@ class LauncherConfig:
 
 @dataclass(frozen=True)
 class HangingConfig:
-    anchor: tuple[float, float, float] = _spec((0.35, -1.95, 2.0), doc="ceiling point of the string [m]")
+    anchor: tuple[float, float, float] = _spec((0.35, -1.45, 2.0), doc="ceiling point of the string [m]: the ball hangs 0.35 m in front of the arm's base, behind the table")
     string_length: float = _spec(0.95, lo=0.05, hi=2.0, doc="[m]")
     enabled: bool = _spec(False, doc="attach the string (the hanging scenario turns it on)")
     disc_radius: float = _spec(0.25, lo=0.0, hi=1.0,
                                doc="trial seeds spread the ball over a disc of this radius across the table [m]")
     racket_velocity: tuple[float, float, float] = _spec((0.0, 2.0, 0.6),
                                                         doc="desired racket velocity at the hit [m/s]")
+
+
+#: the strike library (scripts/make_library.py): a forehand in front of the robot, to both sides and far to both
+#: sides, a short ball over the table, a high ball taken late, the return of a serve
+LIBRARY = tuple(f"models/demos/{name}.npz" for name in ("forehand", "left", "right", "far_left", "far_right", "short",
+                                                       "high", "serve"))
 
 
 @dataclass(frozen=True)
@@ -209,7 +217,8 @@ class StrategyConfig:
                                       doc="an existing plan is only replaced from predictions this certain [m]")
     replan_period: float = _spec(0.02, lo=0.0, hi=1.0,
                                  doc="re-plan from the filter at most this often [s] (0: every frame)")
-    strike_time: float = _spec(0.45, lo=0.05, hi=2.0, doc="duration of the hitting primitive [s]")
+    strike_time: float = _spec(0.6, lo=0.05, hi=2.0,
+                               doc="duration of the hitting primitive [s]; a serve is seen about 0.6 s before the hit")
     swing_back_time: float = _spec(0.5, lo=0.05, hi=2.0,
                                    doc="nominal swing back [s]: how long before the strike the brain may start "
                                        "(and the hanging ball's wait)")
@@ -234,8 +243,9 @@ class StrategyConfig:
     demonstration: str = _spec("models/demos/forehand.npz",
                                doc="strike demonstration, relative to the package root or absolute")
     primitive: str = _spec("", doc="learned strike primitive file (wam-tt learn), absolute or relative to the "
-                                   "working directory; empty: the one imitated from the demonstration")
-    library: tuple[str, ...] = _spec((), doc="demonstrations of the strike library, each imitated into its own "
+                                   "working directory; it plays alone, on the demonstration it was learned from "
+                                   "(the library is set aside); empty: the library")
+    library: tuple[str, ...] = _spec(LIBRARY, doc="demonstrations of the strike library, each imitated into its own "
                                              "hitting primitive (paths as for demonstration); empty: the "
                                              "demonstration alone")
     selection: str = _spec("nearest", choices=("nearest", "mixture"),
@@ -243,10 +253,10 @@ class StrategyConfig:
                                "nearest the coming one, or the gating's mixture of all")
     gating: str = _spec("", doc="learned gating file (wam-tt learn --gating), absolute or relative to the "
                                 "working directory; empty: the initial gating, a soft nearest choice")
-    hitting: str = _spec("plane", choices=("plane", "chosen"),
+    hitting: str = _spec("chosen", choices=("plane", "chosen"),
                          doc="where to hit: where the ball crosses the virtual hitting plane, or the point along "
                              "its flight that the hitting cost prefers")
-    hitting_region: tuple[float, float] = _spec((-2.3, -0.9),
+    hitting_region: tuple[float, float] = _spec((-2.3, -0.6),
                                                 doc="chosen hitting: candidate points where the ball crosses y "
                                                     "from the first to the second value [m]")
     hitting_step: float = _spec(0.1, lo=0.01, hi=1.0, doc="chosen hitting: spacing of the candidates along y [m]")
@@ -550,9 +560,6 @@ def _check_strategy(cfg: Config) -> None:
     if not near < far:
         raise ConfigError(f"strategy.hitting_region: {list(s.hitting_region)} must run from the robot's side "
                           "toward the net (first value smaller)")
-    if s.primitive and len(s.library) > 1:
-        raise ConfigError("strategy.primitive: a learned strike primitive replaces one strike; the library "
-                          f"holds {len(s.library)} (set strategy.library = [] or one entry)")
 
 
 def _check_realism(cfg: Config) -> None:

@@ -118,20 +118,26 @@ scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
 
 
 @functools.lru_cache(maxsize=4)
-def load_demonstration(path: str, robot_model: str) -> demonstration.Demonstration:
+def load_demonstration(path: str, robot_model: str, key: str = "strategy.demonstration"
+                       ) -> demonstration.Demonstration:
     p = Path(path)
     if not p.is_absolute():
         p = PACKAGE_DIR / p   # relative `strategy.demonstration` paths are relative to the package
     try:
         return demonstration.load(p, arm_joints(robot_model))
     except ValueError as exc:
-        raise ConfigError(f"strategy.demonstration: {exc}") from None
+        raise ConfigError(f"{key}: {exc}") from None
 
 
-def strike_library(cfg: Config) -> list[demonstration.Demonstration]:
-    """The demonstrations of the strike library (`strategy.library`, or the one `strategy.demonstration`)."""
-    paths = cfg.strategy.library or (cfg.strategy.demonstration,)
-    return [load_demonstration(p, cfg.robot.model) for p in paths]
+def strike_library(cfg: Config, learned: bool = False) -> list[demonstration.Demonstration]:
+    """The demonstrations of the strike library (`strategy.library`), or the one `strategy.demonstration` when
+    there is no library or a learned strike primitive (learned on that demonstration: `learned`, or the file
+    `strategy.primitive`) plays alone."""
+    s = cfg.strategy
+    alone = load_demonstration(s.demonstration, cfg.robot.model)   # read (and checked) even when not played
+    if not s.library or learned or s.primitive:
+        return [alone]
+    return [load_demonstration(p, cfg.robot.model, "strategy.library") for p in s.library]
 
 
 def configured_gating(path: str) -> Gating | None:
@@ -235,12 +241,12 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     scene = scene_for(cfg)
     trial_truth = world_truth.draw(cfg, seed)
     world = World(cfg, scene, truth=trial_truth)
-    demos = strike_library(cfg)
     if primitive is None and cfg.strategy.primitive:
         primitive = configured_primitive(cfg.strategy.primitive)
     if primitive is not None:
         # the brain's config only: the world (and its compiled scene, cached per config) stays the same
         cfg = primitive.apply(cfg)
+    demos = strike_library(cfg, learned=primitive is not None)
     try:
         brain = Brain(belief.of(cfg), demos, belief.task_of(cfg, scenario),
                       strike_weights=primitive.weights if primitive is not None else None,

@@ -256,6 +256,8 @@ class BallFilter:
         # (kept across tracks: it is the same table all trial)
         self.friction_std = _FRICTION_BELIEF_STD
         self.cor_std = _COR_BELIEF_STD
+        # (time, y) of each table bounce the current track's estimate went through (after the bounce: its end)
+        self.table_bounces: list[tuple[float, float]] = []
         self.bounce_estimates: list[BounceEstimate] = []
         self._watch: _BounceWatch | None = None
         self._refiltering = False
@@ -391,6 +393,9 @@ class BallFilter:
         x = self.kf.x[:, 0]
         x_new, bounced = self._propagate(x, dt)
         if bounced:
+            if not self._refiltering:
+                # where the estimate went through a table bounce: the planner must know a bounce is behind it
+                self.table_bounces.append((t, float(x_new[1])))
             if self.cfg.learn_bounce and self._watch is None and not self._refiltering:
                 self._watch = _BounceWatch(self.time, x.copy(), self.kf.P.copy())
             phi = self._numeric_jacobian(x, dt)
@@ -528,6 +533,7 @@ class BallFilter:
         self.kf.P = p
         self.time = t
         self.tracking = True
+        self.table_bounces = []
         self._rejects.clear()
         self.n_inits += 1
 

@@ -36,6 +36,8 @@ from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
 robot_model = functools.lru_cache(maxsize=4)(RobotModel.from_config)
 #: a chosen hitting point is given up, and chosen again, after this many infeasible re-plans before the strike
 RECHOOSE_AFTER = 3
+#: a track with fewer Kalman updates than this (0.1 s of frames) is fresh: its first unsure plan waits
+FRESH_TRACK_UPDATES = 20
 
 
 @dataclass
@@ -231,11 +233,16 @@ class Brain:
         best: HittingPlan | None = None
         best_y = None
         for plane_y in self.hit_cost.candidates():
+            # every candidate from the same start: a warm start left by another candidate's posture can lead the
+            # IK to another solution, and the choice would depend on the order they were tried in
+            for planner in self.planners:
+                planner.reset()
             plan, _ = self._plan_on(plane_y, t, q)
             if plan is not None and (best is None or plan.cost < best.cost):
                 best, best_y = plan, plane_y
         s = self.belief.strategy
         if (best is not None and self.supervisor.stage == "await" and best.spread > s.max_prediction_std
+                and self.tracker.filter.n_updates < FRESH_TRACK_UPDATES
                 and best.time - t > s.strike_time + s.replan_period):
             # a fresh track's first predictions are unsure, and a strike once started follows its plan: while
             # a whole strike still fits before the hit, wait for a surer prediction (and choose again then)
@@ -258,7 +265,16 @@ class Brain:
         robot_side = [y for y in pred.bounce_y if y < 0]
         if len(robot_side) > 1:
             return None, False
-        if self.belief.strategy.hitting == "chosen" and not self._may_hit_at(pred.position, robot_side):
+        chosen = self.belief.strategy.hitting == "chosen"
+        # the bounce on the robot's half may be behind the estimate already
+        seen = [(tb, y) for tb, y in self.tracker.filter.table_bounces if y < 0] if chosen else []
+        if seen and robot_side:
+            return None, False   # a second bounce on the robot's half before the point
+        after_bounce = (pred.time - seen[-1][0] if seen else
+                        time_after_bounce(pred.position, pred.velocity, robot_side[0] if robot_side else None))
+        if seen:
+            robot_side = [seen[-1][1]]
+        if chosen and not self._may_hit_at(pred.position, robot_side):
             return None, False
         # right after a bounce the filter is unsure for a few frames: once there is a plan, keep it until the
         # prediction is trustworthy again (or at least as sure as the one the plan came from), rather than
@@ -266,7 +282,6 @@ class Brain:
         spread = float(np.sqrt(np.max(np.diag(pred.position_cov))))
         if self.plan is not None and spread > max(self.belief.strategy.max_prediction_std, self._plan_spread):
             return None, False
-        after_bounce = time_after_bounce(pred.position, pred.velocity, robot_side[0] if robot_side else None)
         weights = self.selector.weights(pred.position, pred.velocity, after_bounce)
         planner = self.planners[int(np.argmax(weights))] if weights is not None else self.planner
         plan = planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
@@ -274,7 +289,7 @@ class Brain:
             plan.weights, plan.after_bounce, plan.spread = weights, after_bounce, spread
             if not self.supervisor.can_strike(plan):
                 plan = None
-        if plan is not None and self.belief.strategy.hitting == "chosen":
+        if plan is not None and chosen:
             if self.hit_cost.feasible(plan, t, q):
                 plan.cost = self.hit_cost(plan, t, q)
             else:
