@@ -1,13 +1,18 @@
 """Tests of wam_tt.ballistics against closed forms and conservation laws, not against its own output."""
 
 import dataclasses
+import json
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wam_tt import ballistics as bl
+from wam_tt import flight_kernels as fk
 from wam_tt.ballistics import BallModel
 
 MODEL = BallModel()
@@ -435,15 +440,69 @@ def test_inverse_mirror_law_round_trip():
 # ---------------------------------------------------------------------------------------------------- fast paths
 
 
+def test_hypot_is_pythons_bit_for_bit():
+    """The kernels' hypot (the compiled one where numba is installed) against math.hypot, over the magnitudes a
+    bounce's slip takes and far beyond, and its edge cases."""
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=200_000) * 10.0 ** rng.uniform(-12, 6, 200_000)
+    b = rng.normal(size=200_000) * 10.0 ** rng.uniform(-12, 6, 200_000)
+    pairs = [*zip(a.tolist(), b.tolist()), (0.0, 0.0), (3.0, 4.0), (-5e-324, 0.0), (1e-310, 3e-310),
+             (1e308, 1e308), (0.0, -2.0)]
+    assert [fk.hypot(x, y) for x, y in pairs] == [math.hypot(x, y) for x, y in pairs]
+    assert fk.hypot(math.inf, math.nan) == math.inf and math.isnan(fk.hypot(1.0, math.nan))
+
+
+_KERNEL_CASES = """
+import json, sys
+import numpy as np
+from wam_tt import ballistics as bl, flight_kernels as fk
+rng = np.random.default_rng(12)
+m = bl._model_constants(bl.BallModel(buoyancy=True, table_friction=0.15))
+out = []
+for i in range(150):
+    start = (rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 2.0), rng.uniform(0.8, 1.5), rng.uniform(-2, 2),
+             rng.uniform(-12, -2), rng.uniform(-4, 3), *rng.uniform(-300, 300, 3))
+    found, t, s, w, rows = fk.crossing(*map(float, start), -2.2 if i % 2 else 0.3, -1 if i % 2 else 1, 1.5, 0.04,
+                                       True, m)
+    final, rows2 = fk.propagate_final(*map(float, start), 0.9, 0.02, True, m)
+    out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist()])
+json.dump({"compiled": fk.COMPILED, "cases": out}, sys.stdout)
+"""
+
+
+def _kernel_cases(disable_jit: bool) -> dict:
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if disable_jit else "0"}
+    run = subprocess.run([sys.executable, "-c", _KERNEL_CASES], env=env, capture_output=True, text=True, check=True)
+    return json.loads(run.stdout)
+
+
+def test_compiled_kernels_equal_the_python_bit_for_bit():
+    """Crossings and propagations with bounces, compiled against the same kernels run as Python (numba's
+    NUMBA_DISABLE_JIT): the same floats, not close ones (numba without fast-math contracts no multiply-add into an
+    FMA and reorders nothing; JSON keeps every digit of a float)."""
+    pytest.importorskip("numba")
+    compiled, python = _kernel_cases(False), _kernel_cases(True)
+    assert compiled["compiled"] and not python["compiled"]
+    assert compiled["cases"] == python["cases"]
+    assert sum(len(case[6]) > 0 for case in compiled["cases"]) > 30   # bounces among them
+    assert sum(case[0] for case in compiled["cases"]) > 30            # and crossings
+
+
 def _plane_crossing_by_advance(pos, vel, spin, model, plane_y, direction, max_time, dt):
-    """plane_crossing as the plain loop of `_Ball.advance` steps (what its fast path must reproduce exactly)."""
-    ball = bl._Ball(pos, vel, spin, model)
-    while ball.t < max_time:
-        h = min(dt, max_time - ball.t)
+    """plane_crossing as the plain loop of `advance` steps, one Python call a step (what the crossing kernel's
+    loop must reproduce exactly): (time, state, spin, bounce rows) or None."""
+    m = bl._model_constants(model)
+    s, w = (*map(float, pos), *map(float, vel)), tuple(map(float, spin))
+    c, t, nb = fk.coefficients(w, m), 0.0, 0
+    rows = np.empty((200, fk.BOUNCE_COLUMNS))
+    while t < max_time:
+        h = min(dt, max_time - t)
         if h <= 1e-12:
             break
-        if ball.advance(h, True, plane_y, direction):
-            return ball
+        crossed, s, w, c, t, nb = fk.advance(s, w, c, t, h, True, True, plane_y, direction, fk.rk4(s, h, c), m,
+                                             rows, nb)
+        if crossed:
+            return t, s, w, rows[:nb]
     return None
 
 
@@ -464,11 +523,11 @@ def test_plane_crossing_fast_path_is_bit_identical_to_the_step_loop():
             n_none += 1
             continue
         n_bounced += fast.n_bounces > 0
-        assert fast.time == ref.t
-        assert fast.position.tolist() == list(ref.s[:3]) and fast.velocity.tolist() == list(ref.s[3:])
-        assert fast.spin.tolist() == list(ref.w)
-        assert [(b.time, b.position.tolist()) for b in fast.bounces] == [(b.time, b.position.tolist())
-                                                                         for b in ref.bounces]
+        t, s, w, rows = ref
+        assert fast.time == t
+        assert fast.position.tolist() == list(s[:3]) and fast.velocity.tolist() == list(s[3:])
+        assert fast.spin.tolist() == list(w)
+        assert [(b.time, b.position.tolist()) for b in fast.bounces] == [(r[0], r[1:4]) for r in rows.tolist()]
     assert n_bounced > 20 and n_none > 20
 
 
@@ -480,15 +539,16 @@ def test_off_table_shortcut_agrees_with_locating_the_contact():
     for _ in range(3000):
         s0 = (rng.uniform(-1.5, 1.5), rng.uniform(-2.5, 2.5), model.contact_height + rng.uniform(0.0, 0.05),
               rng.uniform(-5, 5), rng.uniform(-12, 12), rng.uniform(-6, -0.5))
-        ball = bl._Ball(s0[:3], s0[3:], rng.uniform(-300, 300, 3), model)
+        m = bl._model_constants(model)
+        c = fk.coefficients(tuple(rng.uniform(-300, 300, 3).tolist()), m)
         h = 0.04
-        s1 = bl._rk4_scalar(s0, h, ball.coeffs)
-        g0, g1 = s0[2] - ball.contact_z, s1[2] - ball.contact_z
-        if not (g0 > 0 >= g1) or not ball._off_table_throughout(s0, h):
+        s1 = fk.rk4(s0, h, c)
+        g0, g1 = s0[2] - model.contact_height, s1[2] - model.contact_height
+        if not (g0 > 0 >= g1) or not fk.off_table_throughout(s0, h, c, m):
             continue
         skipped += 1
-        _, s = bl._locate(s0, g0, g1, h, 2, ball.contact_z, ball.coeffs)
-        assert not ball._over_table(s)
+        _, s = fk.locate(s0, g0, g1, h, 2, model.contact_height, c)
+        assert not fk.over_table(s, m)
     assert skipped > 100
 
 

@@ -10,8 +10,9 @@ Flight, with the spin ω constant (its decay is ≈ 0.5 %/s, negligible over one
 Two integrators share the same fixed-step RK4 scheme:
 
 * numpy, vectorised over leading dimensions (``rk4_step``, ``fly``, ``flight_trajectory``): batches, no table;
-* plain Python floats for one ball (``propagate``, ``propagate_state``, ``plane_crossing``): with table bounces
-  located inside a step, cheap enough for the ball filter's per-frame predictions (scripts/bench_ballistics.py).
+* plain floats for one ball (``propagate``, ``propagate_state``, ``plane_crossing``): with table bounces
+  located inside a step, the kernels of ``wam_tt.flight_kernels`` (compiled by numba where it is installed),
+  cheap enough for the ball filter's per-frame predictions (scripts/bench_ballistics.py).
 
 What is left out, on purpose: the net (the judge and planner handle it), the table edges (a bounce needs the
 centre over the table top), the floor (a ball that misses the table flies on in free flight below the table
@@ -29,6 +30,8 @@ from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+
+from wam_tt import flight_kernels as kernels
 
 if TYPE_CHECKING:
     from wam_tt.belief import Belief
@@ -59,10 +62,6 @@ __all__ = [
 # The flight ODE is smooth and the bounces are located inside the step, so the step is set by cost: 40 ms keeps
 # the error 100× under 1 mm and leaves most of the filter's ~100 µs per frame to the update.
 DEFAULT_DT = 0.04
-
-# Event location: Newton on the RK4 sub-step, to this residual in metres.
-_LOCATE_TOL = 1e-10
-_LOCATE_MAX_ITER = 40
 
 
 @dataclass(frozen=True)
@@ -259,20 +258,6 @@ def table_bounce(vel, spin, model: BallModel) -> tuple[np.ndarray, np.ndarray]:
     return vel_out, spin_out
 
 
-def _bounce_scalar(vx, vy, vz, wx, wy, wz, r, e, mu):
-    """Float version of ``table_bounce`` for the single-ball path (same model; see its docstring)."""
-    k = 2.0 / 3.0
-    slip_x = vx - r * wy
-    slip_y = vy + r * wx
-    slip = math.hypot(slip_x, slip_y)
-    vz_abs = abs(vz)
-    alpha = min(0.4, mu * (1.0 + e) * vz_abs / slip) if slip > 0 else 0.0
-    return (
-        (vx - alpha * slip_x, vy - alpha * slip_y, e * vz_abs),
-        (wx - alpha * slip_y / (k * r), wy + alpha * slip_x / (k * r), wz),
-    )
-
-
 # ---------------------------------------------------------------------------------------------------------------
 # Racket: mirror law
 
@@ -347,190 +332,21 @@ class PlaneCrossing(NamedTuple):
     bounces: list[Bounce]
 
 
-def _rk4_scalar(s, h, coeffs):
-    """One RK4 step on floats. s = (x, y, z, vx, vy, vz); coeffs = (k, C_M ω, g_eff). Same scheme as ``rk4_step``."""
-    x, y, z, vx, vy, vz = s
-    kd, mx, my, mz, g = coeffs
-    sq = math.sqrt
-    kd = -kd
-
-    c = kd * sq(vx * vx + vy * vy + vz * vz)
-    a1x = c * vx + my * vz - mz * vy
-    a1y = c * vy + mz * vx - mx * vz
-    a1z = c * vz + mx * vy - my * vx - g
-
-    hh = 0.5 * h
-    ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
-    c = kd * sq(ux * ux + uy * uy + uz * uz)
-    a2x = c * ux + my * uz - mz * uy
-    a2y = c * uy + mz * ux - mx * uz
-    a2z = c * uz + mx * uy - my * ux - g
-
-    ux, uy, uz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
-    c = kd * sq(ux * ux + uy * uy + uz * uz)
-    a3x = c * ux + my * uz - mz * uy
-    a3y = c * uy + mz * ux - mx * uz
-    a3z = c * uz + mx * uy - my * ux - g
-
-    ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
-    c = kd * sq(ux * ux + uy * uy + uz * uz)
-    a4x = c * ux + my * uz - mz * uy
-    a4y = c * uy + mz * ux - mx * uz
-    a4z = c * uz + mx * uy - my * ux - g
-
-    p = h * h / 6.0
-    q = h / 6.0
-    return (
-        x + h * vx + p * (a1x + a2x + a3x),
-        y + h * vy + p * (a1y + a2y + a3y),
-        z + h * vz + p * (a1z + a2z + a3z),
-        vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
-        vy + q * (a1y + 2.0 * (a2y + a3y) + a4y),
-        vz + q * (a1z + 2.0 * (a2z + a3z) + a4z),
-    )
+def _bounces(rows: np.ndarray) -> list[Bounce]:
+    """The kernels' bounce rows (time, position, velocity before, velocity after) as `Bounce`s."""
+    return [Bounce(r[0], np.array(r[1:4]), np.array(r[4:7]), np.array(r[7:10])) for r in rows.tolist()]
 
 
-def _locate(s0, g0, g1, h, axis, level, coeffs):
-    """Time τ in [0, h] where coordinate ``axis`` reaches ``level``, and the state there.
-
-    g0 and g1, the values of s[axis] - level at 0 and h, bracket the root. Safeguarded Newton whose function is the
-    RK4 sub-step of length τ from s0 itself, so the event state is as accurate as the integration — not an
-    interpolation. Starts from the secant guess; converges in ~2 sub-steps for smooth crossings.
-    """
-    lo, hi = 0.0, h
-    rising = g1 > g0
-    tau = h * g0 / (g0 - g1) if g0 != g1 else 0.5 * h
-    s = s0
-    for _ in range(_LOCATE_MAX_ITER):
-        s = _rk4_scalar(s0, tau, coeffs)
-        g = s[axis] - level
-        if abs(g) < _LOCATE_TOL:
-            break
-        if (g < 0) == rising:
-            lo = tau
-        else:
-            hi = tau
-        rate = s[axis + 3]
-        nxt = tau - g / rate if rate != 0 else -1.0
-        if not lo < nxt < hi:
-            nxt = 0.5 * (lo + hi)  # Newton left the bracket (grazing crossing): bisect instead
-        tau = nxt
-    # Snap the event coordinate onto the level: removes the ≤ 1e-10 m residual so later checks see it exactly.
-    s = (*s[:axis], level, *s[axis + 1 :])
-    return tau, s
+# Per-model constants of the kernels (flight_kernels.model_constants), keyed by id with the model kept alongside
+# (so the id cannot be reused while the entry lives): BallModel is frozen.
+_MODEL_CONSTANTS: dict[int, tuple[BallModel, np.ndarray]] = {}
 
 
-class _Ball:
-    """Mutable single-ball state for the float path, with its model constants unpacked once."""
-
-    __slots__ = ("bounces", "coeffs", "contact_z", "g_eff", "half_l", "half_w", "model", "s", "t", "w")
-
-    def __init__(self, pos, vel, spin, model: BallModel):
-        self.s = (*_floats3(pos, "pos"), *_floats3(vel, "vel"))
-        self.model = model
-        self.t = 0.0
-        self.bounces: list[Bounce] = []
-        self.contact_z, self.half_w, self.half_l, self.g_eff = _model_constants(model)
-        self._set_spin(_floats3(spin, "spin"))
-
-    def _set_spin(self, w):
-        self.w = w
-        m = self.model
-        self.coeffs = (m.drag_k, m.magnus * w[0], m.magnus * w[1], m.magnus * w[2], self.g_eff)
-
-    def _bounce_in(self, s0, s1, h):
-        """(τ, state at contact) if the ball bottom reaches the table top within this step, else None."""
-        g1 = s1[2] - self.contact_z
-        if g1 > 0:
-            return None
-        g0 = s0[2] - self.contact_z
-        if g0 <= 0:
-            # Starting in contact: a filter estimate a little low at the bounce, moving down, bounces now. Moving
-            # up it has just bounced (the bounced state sits exactly on the table); centre below the top: under it.
-            if s0[5] < 0 and g0 > -self.model.radius and self._over_table(s0):
-                return 0.0, s0
-            return None
-        if self._off_table_throughout(s0, h):
-            return None  # wherever in the step the ball reaches the table plane, it is beside the table
-        tau, s = _locate(s0, g0, g1, h, 2, self.contact_z, self.coeffs)
-        return (tau, s) if self._over_table(s) else None
-
-    def _off_table_throughout(self, s0, h) -> bool:
-        """True if every RK4 sub-step of length τ ∈ [0, h] from s0 ends with the centre beside the table, so the
-        contact ``_locate`` would find (always at such a τ) is not a bounce: the exact outcome, without locating.
-
-        The sub-step's position is p0 + τ v0 + τ²/6 (a₁ + a₂ + a₃) with stage accelerations
-        |aᵢ| ≤ k|uᵢ|² + |C_M ω| |uᵢ| + g at stage velocities |u₂| ≤ |v0| + h|a₁|/2, |u₃| ≤ |v0| + h|a₂|/2; a
-        coordinate further from the table than h |v0_i| + h²/6 Σ|aᵢ| (plus a rounding margin) stays off it.
-        """
-        x, y, _, vx, vy, vz = s0
-        kd, mx, my, mz, g = self.coeffs
-        spin = math.sqrt(mx * mx + my * my + mz * mz)
-        u = math.sqrt(vx * vx + vy * vy + vz * vz)
-        a1 = (kd * u + spin) * u + g
-        u2 = u + 0.5 * h * a1
-        a2 = (kd * u2 + spin) * u2 + g
-        u3 = u + 0.5 * h * a2
-        a3 = (kd * u3 + spin) * u3 + g
-        reach = h * h / 6.0 * (a1 + a2 + a3) * (1.0 + 1e-9) + 1e-9
-        return abs(x) - h * abs(vx) - reach > self.half_w or abs(y) - h * abs(vy) - reach > self.half_l
-
-    def _over_table(self, s) -> bool:
-        return abs(s[0]) <= self.half_w and abs(s[1]) <= self.half_l
-
-    def advance(self, h, bounce, plane_y=None, direction=-1, first=None):
-        """Advance by h, bouncing on the table. Returns True, stopped at the crossing, if the ball crosses the
-        plane y = plane_y moving in ``direction`` within the step.
-
-        A step holds at most one bounce: the bounced state starts the rest of the step on the table moving up,
-        which the contact test ignores (see the module docstring on rolling). ``first``: the RK4 step of length h
-        from the current state, if the caller has already taken it.
-        """
-        remaining = h
-        while True:
-            s0 = self.s
-            if first is None:
-                s1 = _rk4_scalar(s0, remaining, self.coeffs)
-            else:
-                s1, first = first, None
-            # Cheap test first: most steps end above the table plane.
-            hit = self._bounce_in(s0, s1, remaining) if bounce and s1[2] <= self.contact_z else None
-            seg_len, seg_end = hit if hit else (remaining, s1)
-            if plane_y is not None:
-                g0 = s0[1] - plane_y
-                g1 = seg_end[1] - plane_y
-                if g0 * direction < 0 <= g1 * direction:
-                    tau, self.s = _locate(s0, g0, g1, seg_len, 1, plane_y, self.coeffs)
-                    self.t += tau
-                    return True
-            if hit is None:
-                self.s = s1
-                self.t += remaining
-                return False
-            self.t += seg_len
-            remaining -= seg_len
-            self._apply_bounce(seg_end)
-            if remaining <= 0:
-                return False
-
-    def _apply_bounce(self, s):
-        m = self.model
-        v_out, w_out = _bounce_scalar(s[3], s[4], s[5], *self.w, m.radius, m.table_cor, m.table_friction)
-        self.bounces.append(Bounce(self.t, np.array(s[:3]), np.array(s[3:]), np.array(v_out)))
-        self.s = (*s[:3], *v_out)
-        self._set_spin(w_out)
-
-
-# Per-model constants of the float path (contact height, table half width and half length, effective gravity),
-# keyed by id with the model kept alongside (so the id cannot be reused while the entry lives): BallModel is frozen.
-_MODEL_CONSTANTS: dict[int, tuple[BallModel, tuple[float, float, float, float]]] = {}
-
-
-def _model_constants(model: BallModel) -> tuple[float, float, float, float]:
+def _model_constants(model: BallModel) -> np.ndarray:
     entry = _MODEL_CONSTANTS.get(id(model))
     if entry is not None and entry[0] is model:
         return entry[1]
-    consts = (model.contact_height, 0.5 * model.table_width, 0.5 * model.table_length, model.effective_gravity)
+    consts = kernels.model_constants(model)
     if len(_MODEL_CONSTANTS) >= 64:
         _MODEL_CONSTANTS.clear()
     _MODEL_CONSTANTS[id(model)] = (model, consts)
@@ -550,6 +366,11 @@ def _floats3(a, name: str) -> tuple[float, float, float]:
     return x, y, z
 
 
+def _start(pos, vel, spin) -> tuple[float, ...]:
+    """The 9 floats (p, v, ω) the kernels start from, checked."""
+    return (*_floats3(pos, "pos"), *_floats3(vel, "vel"), *_floats3(spin, "spin"))
+
+
 def propagate(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
               bounce: bool = True) -> Trajectory:
     """Trajectory of one ball over ``duration`` with table bounces.
@@ -562,17 +383,12 @@ def propagate(pos, vel, spin, duration: float, model: BallModel, dt: float = DEF
     _check_step(dt)
     if not duration >= 0:
         raise ValueError(f"duration must be non-negative, got {duration!r}")
-    ball = _Ball(pos, vel, spin, model)
-    n = _n_steps(duration, dt) if duration > 0 else 0
-    times = np.linspace(0.0, duration, n + 1)
-    states = np.empty((n + 1, 6))
-    spins = np.empty((n + 1, 3))
-    states[0], spins[0] = ball.s, ball.w
-    h = duration / n if n else 0.0
-    for i in range(1, n + 1):
-        ball.advance(h, bounce)
-        states[i], spins[i] = ball.s, ball.w
-    return Trajectory(times, states[:, :3].copy(), states[:, 3:].copy(), spins, ball.bounces)
+    start = _start(pos, vel, spin)
+    states, spins, rows = kernels.propagate_grid(*start, float(duration), float(dt), bool(bounce),
+                                                 _model_constants(model))
+    n = len(states) - 1
+    return Trajectory(np.linspace(0.0, duration, n + 1), states[:, :3].copy(), states[:, 3:].copy(), spins,
+                      _bounces(rows))
 
 
 def propagate_state(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
@@ -589,13 +405,9 @@ def _propagate_floats(pos, vel, spin, duration: float, model: BallModel, dt: flo
     _check_step(dt)
     if not duration >= 0:
         raise ValueError(f"duration must be non-negative, got {duration!r}")
-    ball = _Ball(pos, vel, spin, model)
-    if duration > 0:
-        n = _n_steps(duration, dt)
-        h = duration / n
-        for _ in range(n):
-            ball.advance(h, bounce)
-    return (*ball.s, *ball.w), ball.bounces
+    s, rows = kernels.propagate_final(*_start(pos, vel, spin), float(duration), float(dt), bool(bounce),
+                                      _model_constants(model))
+    return s, (_bounces(rows) if len(rows) else [])
 
 
 def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: int = -1,
@@ -611,80 +423,12 @@ def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: 
         raise ValueError(f"direction must be -1 or +1, got {direction!r}")
     if not max_time >= 0:
         raise ValueError(f"max_time must be non-negative, got {max_time!r}")
-    ball = _Ball(pos, vel, spin, model)
-    plane_y = float(plane_y)
-    # Fast path: a step without a bounce that ends on the near side of the plane is the same RK4 step that
-    # ``advance`` would take (``_rk4_scalar`` written out on local floats, operation for operation, so the result
-    # is bit-identical), taken here without the method's bookkeeping; any other step (a bounce or the crossing
-    # inside it) goes through ``advance`` from the same state, reusing that first RK4 step.
-    contact_z = ball.contact_z
-    sq = math.sqrt
-    t = ball.t
-    x, y, z, vx, vy, vz = ball.s
-    nk, mx, my, mz, g = ball.coeffs
-    nk = -nk
-    hh, p, q = 0.5 * dt, dt * dt / 6.0, dt / 6.0
-    while t < max_time:
-        h = max_time - t
-        if dt <= h:
-            h = dt
-        elif h <= 1e-12:
-            break
-        else:  # the last step, cut at max_time
-            hh, p, q = 0.5 * h, h * h / 6.0, h / 6.0
-        c = nk * sq(vx * vx + vy * vy + vz * vz)
-        a1x = c * vx + my * vz - mz * vy
-        a1y = c * vy + mz * vx - mx * vz
-        a1z = c * vz + mx * vy - my * vx - g
-        ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
-        c = nk * sq(ux * ux + uy * uy + uz * uz)
-        a2x = c * ux + my * uz - mz * uy
-        a2y = c * uy + mz * ux - mx * uz
-        a2z = c * uz + mx * uy - my * ux - g
-        ux, uy, uz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
-        c = nk * sq(ux * ux + uy * uy + uz * uz)
-        a3x = c * ux + my * uz - mz * uy
-        a3y = c * uy + mz * ux - mx * uz
-        a3z = c * uz + mx * uy - my * ux - g
-        ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
-        c = nk * sq(ux * ux + uy * uy + uz * uz)
-        a4x = c * ux + my * uz - mz * uy
-        a4y = c * uy + mz * ux - mx * uz
-        a4z = c * uz + mx * uy - my * ux - g
-        y1 = y + h * vy + p * (a1y + a2y + a3y)
-        z1 = z + h * vz + p * (a1z + a2z + a3z)
-        # a step ending at the table plane may hold a bounce: from above it is located in ``advance``; from at or
-        # below it (a ball past the table, falling) ``_bounce_in`` decides without locating anything
-        if bounce and z1 <= contact_z:
-            s0 = (x, y, z, vx, vy, vz)
-            s1 = (x + h * vx + p * (a1x + a2x + a3x), y1, z1, vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
-                  vy + q * (a1y + 2.0 * (a2y + a3y) + a4y), vz + q * (a1z + 2.0 * (a2z + a3z) + a4z))
-            slow = z > contact_z or ball._bounce_in(s0, s1, h) is not None
-        else:
-            slow = False
-        if slow or (y - plane_y) * direction < 0 <= (y1 - plane_y) * direction:
-            if not slow:
-                s0 = (x, y, z, vx, vy, vz)
-                s1 = (x + h * vx + p * (a1x + a2x + a3x), y1, z1, vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
-                      vy + q * (a1y + 2.0 * (a2y + a3y) + a4y), vz + q * (a1z + 2.0 * (a2z + a3z) + a4z))
-            ball.s, ball.t = s0, t
-            if ball.advance(h, bounce, plane_y, direction, first=s1):
-                s = ball.s
-                return PlaneCrossing(ball.t, np.array(s[:3]), np.array(s[3:]), np.array(ball.w),
-                                     len(ball.bounces), ball.bounces)
-            t = ball.t
-            x, y, z, vx, vy, vz = ball.s
-            nk, mx, my, mz, g = ball.coeffs
-            nk = -nk
-        else:
-            # positions first: they use the velocities at the start of the step
-            x = x + h * vx + p * (a1x + a2x + a3x)
-            y, z = y1, z1
-            vx = vx + q * (a1x + 2.0 * (a2x + a3x) + a4x)
-            vy = vy + q * (a1y + 2.0 * (a2y + a3y) + a4y)
-            vz = vz + q * (a1z + 2.0 * (a2z + a3z) + a4z)
-            t += h
-    return None
+    found, t, s, w, rows = kernels.crossing(*_start(pos, vel, spin), float(plane_y), int(direction),
+                                            float(max_time), float(dt), bool(bounce), _model_constants(model))
+    if not found:
+        return None
+    bounces = _bounces(rows)
+    return PlaneCrossing(t, np.array(s[:3]), np.array(s[3:]), np.array(w), len(bounces), bounces)
 
 
 def from_config(cfg: Config | Belief) -> BallModel:
