@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from wam_tt import ballistics as bl
+from wam_tt import compiled
 from wam_tt import flight_kernels as fk
 from wam_tt.ballistics import BallModel
 
@@ -448,8 +449,8 @@ def test_hypot_is_pythons_bit_for_bit():
     b = rng.normal(size=200_000) * 10.0 ** rng.uniform(-12, 6, 200_000)
     pairs = [*zip(a.tolist(), b.tolist()), (0.0, 0.0), (3.0, 4.0), (-5e-324, 0.0), (1e-310, 3e-310),
              (1e308, 1e308), (0.0, -2.0)]
-    assert [fk.hypot(x, y) for x, y in pairs] == [math.hypot(x, y) for x, y in pairs]
-    assert fk.hypot(math.inf, math.nan) == math.inf and math.isnan(fk.hypot(1.0, math.nan))
+    assert [compiled.hypot(x, y) for x, y in pairs] == [math.hypot(x, y) for x, y in pairs]
+    assert compiled.hypot(math.inf, math.nan) == math.inf and math.isnan(compiled.hypot(1.0, math.nan))
 
 
 _KERNEL_CASES = """
@@ -466,7 +467,8 @@ for i in range(150):
                                        True, m)
     final, rows2 = fk.propagate_final(*map(float, start), 0.9, 0.02, True, m)
     out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist()])
-json.dump({"compiled": fk.COMPILED, "cases": out}, sys.stdout)
+from wam_tt import compiled
+json.dump({"compiled": compiled.COMPILED, "cases": out}, sys.stdout)
 """
 
 
@@ -481,11 +483,11 @@ def test_compiled_kernels_equal_the_python_bit_for_bit():
     NUMBA_DISABLE_JIT): the same floats, not close ones (numba without fast-math contracts no multiply-add into an
     FMA and reorders nothing; JSON keeps every digit of a float)."""
     pytest.importorskip("numba")
-    compiled, python = _kernel_cases(False), _kernel_cases(True)
-    assert compiled["compiled"] and not python["compiled"]
-    assert compiled["cases"] == python["cases"]
-    assert sum(len(case[6]) > 0 for case in compiled["cases"]) > 30   # bounces among them
-    assert sum(case[0] for case in compiled["cases"]) > 30            # and crossings
+    fast, python = _kernel_cases(False), _kernel_cases(True)
+    assert fast["compiled"] and not python["compiled"]
+    assert fast["cases"] == python["cases"]
+    assert sum(len(case[6]) > 0 for case in fast["cases"]) > 30   # bounces among them
+    assert sum(case[0] for case in fast["cases"]) > 30            # and crossings
 
 
 def _plane_crossing_by_advance(pos, vel, spin, model, plane_y, direction, max_time, dt):

@@ -2,11 +2,8 @@
 
 These are the numerical kernels behind `ballistics.propagate`, `propagate_state` and `plane_crossing` (the ball
 filter's predict step, the plane prediction and most of the planner's work, at the camera rate and above). They
-are written once, on plain floats and tuples, and compiled by numba when it is installed (`jit` below); without it
-the same functions run as Python. numba compiles them without fast-math, so no operation is reordered or fused
-into an FMA: the compiled kernels give the interpreted ones' results bit for bit (tests/test_ballistics.py runs
-both). `math.hypot` is the one library call whose compiled form differs (the C library's hypot is not Python's
-correctly rounded one), so `hypot` here is Python's algorithm written out.
+are written once, on plain floats and tuples, and compiled by numba where it is installed (`wam_tt.compiled`);
+without it the same functions run as Python, and give the same floats (tests/test_ballistics.py runs both).
 
 A ball's state is s = (x, y, z, vx, vy, vz) and its spin w = (wx, wy, wz); the flight coefficients
 c = (k, C_M wx, C_M wy, C_M wz, g_eff) and the model's constants m = `model_constants` (see there) travel with
@@ -20,76 +17,13 @@ import math
 
 import numpy as np
 
-try:  # an accelerator, not a requirement: without numba the kernels run as the Python they are
-    import numba
-except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None
-
-
-#: whether the kernels are compiled (numba installed, and not switched off by NUMBA_DISABLE_JIT)
-COMPILED = numba is not None and not numba.config.DISABLE_JIT
-
-
-def jit(fn):
-    """`fn` compiled (nopython, no fast-math, cached on disk so later processes load it), or `fn` itself."""
-    if not COMPILED:
-        return fn
-    return numba.njit(cache=True, fastmath=False)(fn)
+from wam_tt.compiled import hypot, jit
 
 # Event location: Newton on the RK4 sub-step, to this residual in metres.
 LOCATE_TOL = 1e-10
 LOCATE_MAX_ITER = 40
 #: columns of a bounce row: time, position (3), velocity before (3), velocity after (3)
 BOUNCE_COLUMNS = 10
-
-_SPLIT = 134217729.0   # 2**27 + 1: Veltkamp's constant, splits a double into two 26-bit halves
-_DBL_MIN = 2.2250738585072014e-308
-
-
-@jit
-def _square_error(x):
-    """The rounding error of x * x, exactly (Dekker's product, as FMA-free hardware computes it)."""
-    t = x * _SPLIT
-    hi = t - (t - x)
-    lo = x - hi
-    return ((hi * hi - x * x) + 2.0 * hi * lo) + lo * lo
-
-
-@jit
-def hypot(a, b):
-    """Python's `math.hypot(a, b)` (CPython's vector_norm: lossless scaling and squaring, compensated summation,
-    one differential correction of the square root), so that compiled and interpreted kernels agree."""
-    a, b = abs(a), abs(b)
-    big = max(a, b)
-    if math.isinf(a) or math.isinf(b):
-        return math.inf
-    if math.isnan(a) or math.isnan(b):
-        return math.nan
-    if big == 0.0:
-        return 0.0
-    _, e = math.frexp(big)
-    if e < -1023:   # subnormal: scale up into the normal range first
-        return _DBL_MIN * hypot(a / _DBL_MIN, b / _DBL_MIN)
-    scale = math.ldexp(1.0, -e)
-    csum, frac1, frac2 = 1.0, 0.0, 0.0
-    for v in (a, b):
-        v = v * scale
-        sq = v * v
-        lo = _square_error(v)
-        total = csum + sq
-        frac2 += (csum - total) + sq
-        csum = total
-        frac1 += lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    sq = -h * h
-    lo = _square_error(h)
-    total = csum + sq
-    frac2 += (csum - total) + sq
-    csum = total
-    frac1 -= lo
-    x = csum - 1.0 + (frac1 + frac2)
-    h += x / (2.0 * h)
-    return h / scale
 
 
 def model_constants(model) -> np.ndarray:

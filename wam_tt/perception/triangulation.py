@@ -13,7 +13,9 @@ per cent at k1 = 0.05). A rig of pinhole cameras (k1 = 0) skips this step entire
 Speed (200 frames per simulated second): everything is plain-float arithmetic on the cached calibration. Each
 detection's two DLT rows enter only through their 3 × 3 normal-equation block and right-hand side, computed once
 per frame; a subset's (depth-weighted) solve sums those blocks and solves the symmetric 3 × 3 system in closed
-form, so the pair search costs a few additions per candidate instead of numpy calls on tiny arrays.
+form, so the pair search costs a few additions per candidate instead of numpy calls on tiny arrays. Where numba is
+installed, `triangulate` runs the same arithmetic compiled (`triangulation_kernels`), and these methods are the
+reference it is checked against, and the path for the rare frame the kernel hands back.
 """
 
 from __future__ import annotations
@@ -24,6 +26,9 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from wam_tt import compiled
+from wam_tt.perception import triangulation_kernels as kernels
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -81,6 +86,7 @@ class Triangulator:
         self._calib = [(*r.ravel().tolist(), *t.tolist(), float(f), float(c[0]), float(c[1]))
                        for r, t, f, c in zip(self._rot, self._t, self._f, self._c, strict=True)]
         self._lensed = any(c.k1 != 0.0 for c in self.cameras)
+        self._calib_rows = np.array(self._calib)   # the same, a row per camera, for the compiled kernel
 
     # ---------------------------------------------------------------------------------------------- core
 
@@ -181,6 +187,30 @@ class Triangulator:
         n = len(detections)
         if n < 2:
             return None
+        if compiled.COMPILED:
+            status, point = self._triangulate_compiled(detections)
+            if status != kernels.FALLBACK:
+                return point
+        return self._triangulate_python(detections)
+
+    def _triangulate_compiled(self, detections: Sequence[Measurement]) -> tuple[int, Point3 | None]:
+        """`triangulate` by the compiled kernel: (its status, the point or None)."""
+        cams = [d.camera for d in detections]
+        if self._lensed:
+            pixels = [self.cameras[d.camera].undistort_pixel(d.u, d.v) for d in detections]
+        else:
+            pixels = [(d.u, d.v) for d in detections]
+        uv = np.array(pixels)
+        status, x, mask, rms, (c00, c01, c02, c11, c12, c22) = kernels.triangulate(
+            np.array(cams), uv[:, 0], uv[:, 1], self._calib_rows, self.threshold, self.sigma**2)
+        if status != kernels.POINT:
+            return status, None
+        used = tuple(int(c) for k, c in enumerate(cams) if mask >> k & 1)
+        cov = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
+        return status, Point3(np.array(x), cov, used, float(detections[0].capture_time), rms)
+
+    def _triangulate_python(self, detections: Sequence[Measurement]) -> Point3 | None:
+        n = len(detections)
         if self._lensed:
             detections = [self._undistorted(d) for d in detections]
         thr = self.threshold
