@@ -282,3 +282,28 @@ def test_a_crossing_asked_for_until_a_time_is_the_full_horizons_crossing(cfg):
             later += 1
             assert short is None or short.time > until
     assert compared > 50 and later > 50
+
+
+def test_flight_jacobian_matches_finite_differences_and_its_python():
+    """Φ of a 5 ms flight step against central differences of the propagation (drag, Magnus, no bounce), and the
+    compiled kernel (where numba is installed) against its own Python, float for float."""
+    from wam_tt.perception.ball_filter import flight_jacobian
+
+    model = ballistics.BallModel()
+    filt = BallFilter(belief.of(config.from_dict({})).perception, model, 0.01)
+    rng = np.random.default_rng(5)
+    dt = 0.005
+    for _ in range(20):
+        x = np.concatenate([[0.1, 1.0, 1.2], rng.uniform(-6, 6, 3), rng.uniform(-200, 200, 3)])
+        phi = filt._flight_jacobian(x, dt)
+        numeric = np.empty((9, 9))
+        for i, eps in enumerate([1e-6] * 6 + [1e-3] * 3):
+            up, down = x.copy(), x.copy()
+            up[i] += eps
+            down[i] -= eps
+            numeric[:, i] = (filt._propagate(up, dt)[0] - filt._propagate(down, dt)[0]) / (2 * eps)
+        # Φ is second order in dt: the velocity block leaves out (dt A)³/6 and beyond, up to 6e-5 for a 10 m/s ball
+        # spinning at 300 rad/s; a wrong term of A (drag k |v| dt ~ 7e-3, Magnus C_M |ω| dt ~ 1e-2) is far above
+        np.testing.assert_allclose(phi, numeric, atol=1e-4)
+        args = (*x[3:].tolist(), model.drag_k, model.magnus, dt)
+        assert flight_jacobian(*args) == getattr(flight_jacobian, "py_func", flight_jacobian)(*args)

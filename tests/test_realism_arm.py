@@ -419,3 +419,24 @@ def test_a_world_back_in_the_configured_world_carries_nothing_of_the_last_truth(
     for name in ("dof_frictionloss", "dof_damping", "body_mass", "body_inertia", "body_ipos", "actuator_gear",
                  "geom_size", "geom_fluid", "pair_solref", "pair_friction", "body_invweight0"):
         np.testing.assert_array_equal(getattr(world.model, name), getattr(scene.model, name), err_msg=name)
+
+
+def test_joint_velocity_filter_is_its_vector_form_bit_for_bit():
+    """The per-joint filter step (compiled where numba is installed) against the vector equations it writes out,
+    over quantised readings of a fast sinusoid: the same floats."""
+    from wam_tt.robot.velocity import JointVelocityEstimator
+
+    dt, n = 0.002, 7
+    est = JointVelocityEstimator(n, dt)
+    t = np.arange(400) * dt
+    readings = np.round(np.sin(2 * np.pi * 3 * t[:, None] + np.arange(n)) / 1.6e-4) * 1.6e-4
+    g_q, g_v, g_a = est._gain_q, est._gain_v, est._gain_a
+    q_est, v, a = readings[0].copy(), np.zeros(n), np.zeros(n)
+    est.update(readings[0])
+    for q in readings[1:]:
+        v_predicted = v + a * dt
+        residual = q - (q_est + (v + 0.5 * a * dt) * dt)
+        q_est = q - (1.0 - g_q) * residual
+        v = v_predicted + g_v * residual
+        a = a + g_a * residual
+        assert est.update(q).tolist() == v.tolist()

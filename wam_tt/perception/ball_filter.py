@@ -41,6 +41,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from wam_tt import ballistics
+from wam_tt.compiled import jit
 
 if TYPE_CHECKING:
     from wam_tt.belief import PerceptionBelief
@@ -123,6 +124,57 @@ def _propagate_frame(xl: list[float], dt: float, model: ballistics.BallModel) ->
     """The filter's prediction over dt (one frame, normally) from the 9 floats (p, v, ω): one RK4 step up to 20 ms,
     table bounces included; the state as 9 floats and the bounces."""
     return ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, model, dt=min(max(dt, 1e-6), 0.02))
+
+
+@jit
+def flight_jacobian(vx, vy, vz, wx, wy, wz, k, cm, dt):
+    """The moving part of Φ ≈ I + M dt + M² dt²/2, M the flight ODE linearised at velocity v and spin ω (drag k,
+    Magnus C_M): M = [[0, I, 0], [0, A_v, A_ω], [0, 0, 0]], so Φ is the identity but for rows 0-5 of columns
+    3-8, returned row by row (36 floats).
+
+    Written out block by block (M² = [[0, A_v, A_ω], [0, A_v², A_v A_ω], 0]) on plain floats: the 3 × 3 blocks
+    are too small for numpy to pay, and this runs at 200 Hz (compiled where numba is installed). A_v = -k (‖v‖ I
+    + v vᵀ/‖v‖) + C_M [ω]×, A_ω = -C_M [v]×.
+    """
+    speed = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-9)
+    # A_v, row-major
+    a00 = -k * (speed + vx * vx / speed)
+    a01 = -k * (vx * vy / speed) - cm * wz
+    a02 = -k * (vx * vz / speed) + cm * wy
+    a10 = -k * (vy * vx / speed) + cm * wz
+    a11 = -k * (speed + vy * vy / speed)
+    a12 = -k * (vy * vz / speed) - cm * wx
+    a20 = -k * (vz * vx / speed) - cm * wy
+    a21 = -k * (vz * vy / speed) + cm * wx
+    a22 = -k * (speed + vz * vz / speed)
+    # A_ω = -C_M [v]×
+    b01, b02, b12 = cm * vz, -cm * vy, cm * vx
+    b10, b20, b21 = -b01, -b02, -b12
+    h2 = 0.5 * dt * dt
+    # A_v², A_v A_ω
+    q00 = a00 * a00 + a01 * a10 + a02 * a20
+    q01 = a00 * a01 + a01 * a11 + a02 * a21
+    q02 = a00 * a02 + a01 * a12 + a02 * a22
+    q10 = a10 * a00 + a11 * a10 + a12 * a20
+    q11 = a10 * a01 + a11 * a11 + a12 * a21
+    q12 = a10 * a02 + a11 * a12 + a12 * a22
+    q20 = a20 * a00 + a21 * a10 + a22 * a20
+    q21 = a20 * a01 + a21 * a11 + a22 * a21
+    q22 = a20 * a02 + a21 * a12 + a22 * a22
+    r00, r01, r02 = a01 * b10 + a02 * b20, a00 * b01 + a02 * b21, a00 * b02 + a01 * b12
+    r10, r11, r12 = a11 * b10 + a12 * b20, a10 * b01 + a12 * b21, a10 * b02 + a11 * b12
+    r20, r21, r22 = a21 * b10 + a22 * b20, a20 * b01 + a22 * b21, a20 * b02 + a21 * b12
+    return (
+        dt + h2 * a00, h2 * a01, h2 * a02, 0.0, h2 * b01, h2 * b02,
+        h2 * a10, dt + h2 * a11, h2 * a12, h2 * b10, 0.0, h2 * b12,
+        h2 * a20, h2 * a21, dt + h2 * a22, h2 * b20, h2 * b21, 0.0,
+        1.0 + (dt * a00 + h2 * q00), dt * a01 + h2 * q01, dt * a02 + h2 * q02,
+        h2 * r00, dt * b01 + h2 * r01, dt * b02 + h2 * r02,
+        dt * a10 + h2 * q10, 1.0 + (dt * a11 + h2 * q11), dt * a12 + h2 * q12,
+        dt * b10 + h2 * r10, h2 * r11, dt * b12 + h2 * r12,
+        dt * a20 + h2 * q20, dt * a21 + h2 * q21, 1.0 + (dt * a22 + h2 * q22),
+        dt * b20 + h2 * r20, dt * b21 + h2 * r21, h2 * r22,
+    )
 
 
 @dataclass(frozen=True)
@@ -279,56 +331,9 @@ class BallFilter:
         return np.array(s), bool(bounces)
 
     def _flight_jacobian(self, x: np.ndarray, dt: float) -> np.ndarray:
-        """Φ ≈ I + M dt + M² dt²/2, M the flight ODE linearised at x: M = [[0, I, 0], [0, A_v, A_ω], [0, 0, 0]].
-
-        Written out block by block (M² = [[0, A_v, A_ω], [0, A_v², A_v A_ω], 0]) in plain floats: the 3 × 3
-        blocks are too small for numpy to pay, and this runs at 200 Hz. A_v = -k (‖v‖ I + v vᵀ/‖v‖) + C_M [ω]×,
-        A_ω = -C_M [v]×.
-        """
-        vx, vy, vz, wx, wy, wz = x[3:].tolist()
-        speed = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-9)
-        m = self.model
-        k, cm = m.drag_k, m.magnus
-        # A_v, row-major
-        a00 = -k * (speed + vx * vx / speed)
-        a01 = -k * (vx * vy / speed) - cm * wz
-        a02 = -k * (vx * vz / speed) + cm * wy
-        a10 = -k * (vy * vx / speed) + cm * wz
-        a11 = -k * (speed + vy * vy / speed)
-        a12 = -k * (vy * vz / speed) - cm * wx
-        a20 = -k * (vz * vx / speed) - cm * wy
-        a21 = -k * (vz * vy / speed) + cm * wx
-        a22 = -k * (speed + vz * vz / speed)
-        # A_ω = -C_M [v]×
-        b01, b02, b12 = cm * vz, -cm * vy, cm * vx
-        b10, b20, b21 = -b01, -b02, -b12
-        h2 = 0.5 * dt * dt
-        # A_v², A_v A_ω
-        q00 = a00 * a00 + a01 * a10 + a02 * a20
-        q01 = a00 * a01 + a01 * a11 + a02 * a21
-        q02 = a00 * a02 + a01 * a12 + a02 * a22
-        q10 = a10 * a00 + a11 * a10 + a12 * a20
-        q11 = a10 * a01 + a11 * a11 + a12 * a21
-        q12 = a10 * a02 + a11 * a12 + a12 * a22
-        q20 = a20 * a00 + a21 * a10 + a22 * a20
-        q21 = a20 * a01 + a21 * a11 + a22 * a21
-        q22 = a20 * a02 + a21 * a12 + a22 * a22
-        r00, r01, r02 = a01 * b10 + a02 * b20, a00 * b01 + a02 * b21, a00 * b02 + a01 * b12
-        r10, r11, r12 = a11 * b10 + a12 * b20, a10 * b01 + a12 * b21, a10 * b02 + a11 * b12
-        r20, r21, r22 = a21 * b10 + a22 * b20, a20 * b01 + a22 * b21, a20 * b02 + a21 * b12
+        """Φ ≈ I + M dt + M² dt²/2, M the flight ODE linearised at x (`flight_jacobian`)."""
         phi = _I9.copy()
-        # rows 0-5, columns 3-8, row by row: [dt I + h2 A_v, h2 A_ω] over [I + dt A_v + h2 A_v², dt A_ω + h2 A_v A_ω]
-        phi[0:6, 3:].flat = (
-            dt + h2 * a00, h2 * a01, h2 * a02, 0.0, h2 * b01, h2 * b02,
-            h2 * a10, dt + h2 * a11, h2 * a12, h2 * b10, 0.0, h2 * b12,
-            h2 * a20, h2 * a21, dt + h2 * a22, h2 * b20, h2 * b21, 0.0,
-            1.0 + (dt * a00 + h2 * q00), dt * a01 + h2 * q01, dt * a02 + h2 * q02,
-            h2 * r00, dt * b01 + h2 * r01, dt * b02 + h2 * r02,
-            dt * a10 + h2 * q10, 1.0 + (dt * a11 + h2 * q11), dt * a12 + h2 * q12,
-            dt * b10 + h2 * r10, h2 * r11, dt * b12 + h2 * r12,
-            dt * a20 + h2 * q20, dt * a21 + h2 * q21, 1.0 + (dt * a22 + h2 * q22),
-            dt * b20 + h2 * r20, dt * b21 + h2 * r21, h2 * r22,
-        )
+        phi[0:6, 3:].flat = flight_jacobian(*x[3:].tolist(), self.model.drag_k, self.model.magnus, dt)
         return phi
 
     def _numeric_jacobian(self, x: np.ndarray, dt: float) -> np.ndarray:

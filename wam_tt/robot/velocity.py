@@ -28,6 +28,8 @@ import math
 
 import numpy as np
 
+from wam_tt.compiled import jit
+
 #: the filter's bandwidth [Hz] (its poles at exp(-2 pi bandwidth dt)): measured over a strike, see above
 DEFAULT_BANDWIDTH = 70.0
 
@@ -58,11 +60,22 @@ class JointVelocityEstimator:
         if self._q is None:
             self._q = q.copy()
             return self._v.copy()
-        dt = self.dt
-        # predict one period ahead, then correct by the reading's residual
-        v_predicted = self._v + self._a * dt
-        residual = q - (self._q + (self._v + 0.5 * self._a * dt) * dt)
-        self._q = q - (1.0 - self._gain_q) * residual
-        self._v = v_predicted + self._gain_v * residual
-        self._a = self._a + self._gain_a * residual
-        return self._v.copy()
+        return _track(q, self._q, self._v, self._a, self.dt, 1.0 - self._gain_q, self._gain_v, self._gain_a)
+
+
+@jit
+def _track(q, q_est, v, a, dt, keep_q, gain_v, gain_a):
+    """One step of the filter, joint by joint, updating the estimates (q_est, v, a) in place; the velocity now.
+
+    Per joint: predict one period ahead, then correct by the reading's residual (the same operations, in the same
+    order, as the vector form q̂ ← q - (1 - g_q) r, v ← v + a dt + g_v r, a ← a + g_a r, with the residual
+    r = q - (q̂ + (v + a dt / 2) dt)); compiled where numba is installed."""
+    out = np.empty(len(q))
+    for i in range(len(q)):
+        v_predicted = v[i] + a[i] * dt
+        residual = q[i] - (q_est[i] + (v[i] + 0.5 * a[i] * dt) * dt)
+        q_est[i] = q[i] - keep_q * residual
+        v[i] = v_predicted + gain_v * residual
+        a[i] = a[i] + gain_a * residual
+        out[i] = v[i]
+    return out
