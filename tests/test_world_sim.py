@@ -75,3 +75,18 @@ def test_a_non_finite_acceleration_without_a_warning_is_seen():
     world.data.qacc[0] = np.nan
     with pytest.raises(SimulationError):
         world.check_stable()
+
+
+def test_the_ball_velocity_is_the_true_states_and_follows_gravity():
+    """`ball_velocity_truth` is `ball_truth().vel` float for float, and a ball in flight loses g t of vertical
+    speed (less drag) after t."""
+    cfg = load()
+    world = World(cfg, scene_for(cfg))
+    ball = initial_ball(cfg, "launcher", 0, None)
+    world.reset(ball, np.array(cfg.robot.rest_posture))
+    v0 = world.ball_velocity_truth()
+    np.testing.assert_allclose(v0, ball.vel, atol=1e-5)   # the half step back and forth (World.set_ball)
+    world.step(None, 100)
+    assert world.ball_velocity_truth().tolist() == world.ball_truth().vel.tolist()
+    drop = v0[2] - world.ball_velocity_truth()[2]
+    assert drop == pytest.approx(cfg.physics.gravity * world.time, rel=0.05)

@@ -266,7 +266,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
                 if now >= next_capture - 1e-9:
                     # the rays must see the arm where it is now, not before the step
                     mujoco.mj_kinematics(model, data)
-                    vel = world.ball_truth().vel if rig.wants_velocity else None
+                    vel = world.ball_velocity_truth() if rig.wants_velocity else None
                     frames_in_flight.push(rig.capture(truth_pos[steps_done - 1].copy(), now, occluders, vel))
                     next_capture += camera_every
             world.check_stable()

@@ -54,6 +54,7 @@ class World:
         s = self.scene
         self._bq = slice(s.ball_qpos, s.ball_qpos + 7)
         self._bv = slice(s.ball_dof, s.ball_dof + 6)
+        self._bv_linear = slice(s.ball_dof, s.ball_dof + 3)
         # the encoders and motors are read and written at the control rate
         self._arm_q, self._arm_v, self._arm_u = (_as_slice(s.arm_qpos), _as_slice(s.arm_dof),
                                                  _as_slice(s.arm_actuators))
@@ -161,9 +162,17 @@ class World:
         qpos = d.qpos[self._bq]
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, qpos[3:])
-        # from the step-mean velocity back to the velocity at this instant (see set_ball)
-        vel = d.qvel[self._bv] + 0.5 * self.timestep * d.qacc[self._bv]
+        vel = self._velocity_now(self._bv)
         return BallState(pos=qpos[:3].copy(), vel=vel[:3].copy(), spin=rot.reshape(3, 3) @ vel[3:])
+
+    def ball_velocity_truth(self) -> np.ndarray:
+        """The ball's true velocity, `ball_truth().vel` without the rest (the cameras' blur and exposure timing
+        want it at every frame)."""
+        return self._velocity_now(self._bv_linear)
+
+    def _velocity_now(self, dofs: slice) -> np.ndarray:
+        # from the step-mean velocity back to the velocity at this instant (see set_ball)
+        return self.data.qvel[dofs] + 0.5 * self.timestep * self.data.qacc[dofs]
 
     def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         site = self.data.site(name)
