@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from wam_tt import ballistics
 from wam_tt.config import load
 from wam_tt.episode import initial_ball, scene_for
 from wam_tt.world.sim import SimulationError, World, _as_slice
@@ -78,8 +79,8 @@ def test_a_non_finite_acceleration_without_a_warning_is_seen():
 
 
 def test_the_ball_velocity_is_the_true_states_and_follows_gravity():
-    """`ball_velocity_truth` is `ball_truth().vel` float for float, and a ball in flight loses g t of vertical
-    speed (less drag) after t."""
+    """`ball_velocity_truth` is `ball_truth().vel` float for float, and after 0.1 s of flight it is the analytic
+    flight's (gravity, drag and Magnus) from the launched state."""
     cfg = load()
     world = World(cfg, scene_for(cfg))
     ball = initial_ball(cfg, "launcher", 0, None)
@@ -88,5 +89,5 @@ def test_the_ball_velocity_is_the_true_states_and_follows_gravity():
     np.testing.assert_allclose(v0, ball.vel, atol=1e-5)   # the half step back and forth (World.set_ball)
     world.step(None, 100)
     assert world.ball_velocity_truth().tolist() == world.ball_truth().vel.tolist()
-    drop = v0[2] - world.ball_velocity_truth()[2]
-    assert drop == pytest.approx(cfg.physics.gravity * world.time, rel=0.05)
+    flown = ballistics.propagate_state(ball.pos, ball.vel, ball.spin, world.time, ballistics.from_config(cfg))[1]
+    np.testing.assert_allclose(world.ball_velocity_truth(), flown, atol=2e-3)
