@@ -95,3 +95,32 @@ def test_torques_beyond_the_motors_are_clipped_to_the_actuator_limits(cfg, robot
     np.testing.assert_array_equal(np.abs(tau), limits)
     controller.torque(q0, np.zeros(7), q0, np.zeros(7), np.zeros(7))
     assert controller.saturation_fraction == 0.5
+
+
+@pytest.mark.parametrize("friction_rate", [0.0, 5.0])
+def test_the_control_law_is_its_vector_form_bit_for_bit(cfg, robot, friction_rate):
+    """Torques (compiled where numba is installed) against the vector equations of the module docstring on random
+    states: inverse dynamics + PD + the friction feed-forward + the viscous term, clipped; saturation counted,
+    and the adapted friction, float for float."""
+    rng = np.random.default_rng(6)
+    kp, kd = np.array(cfg.robot.kp), np.array(cfg.robot.kd)
+    coulomb, viscous = rng.uniform(0.0, 1.0, 7), rng.uniform(-0.2, 0.2, 7)
+    controller = InverseDynamicsController(robot, kp, kd, friction_rate=friction_rate, dt=0.002,
+                                           friction=coulomb, viscous=viscous)
+    friction, saturated = coulomb.copy(), 0
+    for step in range(200):
+        q = rng.uniform(-1.5, 1.5, 7)
+        q_des = q + rng.normal(0, 0.02 if step % 2 else 0.5, 7)   # every other step a large error: saturation
+        qd, qd_des, qdd_des = rng.normal(0, 2, 7), rng.normal(0, 2, 7), rng.normal(0, 20, 7)
+        pf, vf = kp * (q_des - q), kd * (qd_des - qd)
+        direction = np.tanh(qd_des / 0.05)
+        want = robot.inverse_dynamics(q, qd, qdd_des) + pf + vf + friction * direction + viscous * qd_des
+        if friction_rate:
+            friction = np.maximum(friction + friction_rate * 0.002 * (pf + vf) * direction * (np.abs(qd_des) > 0.2),
+                                  0.0)
+        if (np.abs(want) > robot.torque_limits).any():
+            saturated += 1
+            want = np.clip(want, -robot.torque_limits, robot.torque_limits)
+        assert controller.torque(q, qd, q_des, qd_des, qdd_des).tolist() == want.tolist()
+        assert controller.friction.tolist() == friction.tolist()
+    assert controller.saturated_steps == saturated and 0 < saturated < 200

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from wam_tt.compiled import jit
 from wam_tt.robot.model import RobotModel
 
 #: the desired speed [rad/s] over which the friction feed-forward changes sign (tanh(qd_des / v_s))
@@ -59,24 +60,51 @@ class InverseDynamicsController:
 
     def torque(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
                qdd_des: np.ndarray) -> np.ndarray:
-        position_feedback, velocity_feedback = self.kp * (q_des - q), self.kd * (qd_des - qd)
-        tau = self.model.inverse_dynamics(q, qd, qdd_des) + position_feedback + velocity_feedback
-        if self._friction_feed_forward:
-            direction = np.tanh(np.asarray(qd_des, dtype=float) / FRICTION_SIGN_SPEED)
-            tau = tau + self.friction * direction
-            if self.friction_rate > 0:
-                feedback = position_feedback + velocity_feedback
-                sliding = np.abs(qd_des) > FRICTION_ADAPT_SPEED
-                self.friction = np.maximum(
-                    self.friction + self.friction_rate * self.dt * feedback * direction * sliding, 0.0)
-        if self.viscous is not None:
-            tau = tau + self.viscous * qd_des
+        q_des, qd_des = np.asarray(q_des, dtype=float), np.asarray(qd_des, dtype=float)
+        feed_forward = self._friction_feed_forward
+        # numpy's tanh, not the compiled kernel's (the C library's): the feed-forward stays what it was
+        direction = np.tanh(qd_des / FRICTION_SIGN_SPEED) if feed_forward else _NOTHING
+        viscous = self.viscous if self.viscous is not None else _NOTHING
+        tau, feedback, saturated = _control_law(
+            self.model.inverse_dynamics(q, qd, qdd_des), np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+            q_des, qd_des, self.kp, self.kd, feed_forward, self.friction, direction, self.viscous is not None,
+            viscous, self.model.torque_limits)
+        if self.friction_rate > 0:
+            sliding = np.abs(qd_des) > FRICTION_ADAPT_SPEED
+            self.friction = np.maximum(
+                self.friction + self.friction_rate * self.dt * feedback * direction * sliding, 0.0)
         self.steps += 1
-        if (np.abs(tau) > self.model.torque_limits).any():
-            self.saturated_steps += 1
-            tau = self.model.clip_torque(tau)
+        self.saturated_steps += saturated
         return tau
 
     @property
     def saturation_fraction(self) -> float:
         return self.saturated_steps / self.steps if self.steps else 0.0
+
+
+_NOTHING = np.zeros(0)   # the place of a term the controller does not have
+
+
+@jit
+def _control_law(inverse_dynamics, q, qd, q_des, qd_des, kp, kd, feed_forward, friction, direction, has_viscous,
+                 viscous, limits):
+    """Joint by joint: tau = inverse dynamics + Kp (q_d - q) + Kd (q̇_d - q̇) [+ f̂ direction] [+ viscous q̇_d],
+    added in that order, then clipped to ±limits. Returns tau, the PD feedback, and whether any joint saturated.
+    The operations of the vector form, element for element (compiled where numba is installed)."""
+    n = len(q)
+    tau, feedback = np.empty(n), np.empty(n)
+    saturated = False
+    for i in range(n):
+        position_feedback, velocity_feedback = kp[i] * (q_des[i] - q[i]), kd[i] * (qd_des[i] - qd[i])
+        feedback[i] = position_feedback + velocity_feedback
+        t = inverse_dynamics[i] + position_feedback + velocity_feedback
+        if feed_forward:
+            t = t + friction[i] * direction[i]
+        if has_viscous:
+            t = t + viscous[i] * qd_des[i]
+        tau[i] = t
+        saturated |= abs(t) > limits[i]
+    if saturated:
+        for i in range(n):
+            tau[i] = min(max(tau[i], -limits[i]), limits[i])
+    return tau, feedback, saturated
