@@ -1,11 +1,7 @@
 """Tests of wam_tt.ballistics against closed forms and conservation laws, not against its own output."""
 
 import dataclasses
-import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -441,53 +437,43 @@ def test_inverse_mirror_law_round_trip():
 # ---------------------------------------------------------------------------------------------------- fast paths
 
 
-def test_hypot_is_pythons_bit_for_bit():
-    """The kernels' hypot (the compiled one where numba is installed) against math.hypot, over the magnitudes a
-    bounce's slip takes and far beyond, and its edge cases."""
+def test_hypot_is_pythons_bit_for_bit(python_then_compiled):
+    """The kernels' hypot, as Python and compiled, against math.hypot, over the magnitudes a bounce's slip takes
+    and far beyond, and its edge cases."""
     rng = np.random.default_rng(11)
     a = rng.normal(size=200_000) * 10.0 ** rng.uniform(-12, 6, 200_000)
     b = rng.normal(size=200_000) * 10.0 ** rng.uniform(-12, 6, 200_000)
     pairs = [*zip(a.tolist(), b.tolist()), (0.0, 0.0), (3.0, 4.0), (-5e-324, 0.0), (1e-310, 3e-310),
              (1e308, 1e308), (0.0, -2.0)]
-    assert [compiled.hypot(x, y) for x, y in pairs] == [math.hypot(x, y) for x, y in pairs]
-    assert compiled.hypot(math.inf, math.nan) == math.inf and math.isnan(compiled.hypot(1.0, math.nan))
+    def hypots():
+        return [compiled.hypot(x, y) for x, y in pairs], compiled.hypot(math.inf, math.nan), compiled.hypot(1.0, math.nan)
+
+    for values, inf, nan in python_then_compiled(hypots):
+        assert values == [math.hypot(x, y) for x, y in pairs]
+        assert inf == math.inf and math.isnan(nan)
 
 
-_KERNEL_CASES = """
-import json, sys
-import numpy as np
-from wam_tt import ballistics as bl, flight_kernels as fk
-rng = np.random.default_rng(12)
-m = bl._model_constants(bl.BallModel(buoyancy=True, table_friction=0.15))
-out = []
-for i in range(150):
-    start = (rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 2.0), rng.uniform(0.8, 1.5), rng.uniform(-2, 2),
-             rng.uniform(-12, -2), rng.uniform(-4, 3), *rng.uniform(-300, 300, 3))
-    found, t, s, w, rows = fk.crossing(*map(float, start), -2.2 if i % 2 else 0.3, -1 if i % 2 else 1, 1.5, 0.04,
-                                       True, m)
-    final, rows2 = fk.propagate_final(*map(float, start), 0.9, 0.02, True, m)
-    out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist()])
-from wam_tt import compiled
-json.dump({"compiled": compiled.COMPILED, "cases": out}, sys.stdout)
-"""
+def _kernel_cases() -> list:
+    rng = np.random.default_rng(12)
+    m = bl._model_constants(BallModel(buoyancy=True, table_friction=0.15))
+    out = []
+    for i in range(150):
+        start = (rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 2.0), rng.uniform(0.8, 1.5), rng.uniform(-2, 2),
+                 rng.uniform(-12, -2), rng.uniform(-4, 3), *rng.uniform(-300, 300, 3))
+        found, t, s, w, rows = fk.crossing(*map(float, start), -2.2 if i % 2 else 0.3, -1 if i % 2 else 1, 1.5,
+                                           0.04, True, m)
+        final, rows2 = fk.propagate_final(*map(float, start), 0.9, 0.02, True, m)
+        out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist()])
+    return out
 
 
-def _kernel_cases(disable_jit: bool) -> dict:
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if disable_jit else "0"}
-    run = subprocess.run([sys.executable, "-c", _KERNEL_CASES], env=env, capture_output=True, text=True, check=True)
-    return json.loads(run.stdout)
-
-
-def test_compiled_kernels_equal_the_python_bit_for_bit():
-    """Crossings and propagations with bounces, compiled against the same kernels run as Python (numba's
-    NUMBA_DISABLE_JIT): the same floats, not close ones (numba without fast-math contracts no multiply-add into an
-    FMA and reorders nothing; JSON keeps every digit of a float)."""
-    pytest.importorskip("numba")
-    fast, python = _kernel_cases(False), _kernel_cases(True)
-    assert fast["compiled"] and not python["compiled"]
-    assert fast["cases"] == python["cases"]
-    assert sum(len(case[6]) > 0 for case in fast["cases"]) > 30   # bounces among them
-    assert sum(case[0] for case in fast["cases"]) > 30            # and crossings
+def test_compiled_kernels_equal_the_python_bit_for_bit(python_then_compiled):
+    """Crossings and propagations with bounces, compiled against the same kernels run as Python: the same floats,
+    not close ones (numba without fast-math contracts no multiply-add into an FMA and reorders nothing)."""
+    python, fast = python_then_compiled(_kernel_cases)
+    assert fast == python
+    assert sum(len(case[6]) > 0 for case in fast) > 30   # bounces among them
+    assert sum(case[0] for case in fast) > 30            # and crossings
 
 
 def _plane_crossing_by_advance(pos, vel, spin, model, plane_y, direction, max_time, dt):

@@ -98,10 +98,15 @@ def test_torques_beyond_the_motors_are_clipped_to_the_actuator_limits(cfg, robot
 
 
 @pytest.mark.parametrize("friction_rate", [0.0, 5.0])
-def test_the_control_law_is_its_vector_form_bit_for_bit(cfg, robot, friction_rate):
-    """Torques (compiled where numba is installed) against the vector equations of the module docstring on random
+def test_the_control_law_is_its_equations_bit_for_bit(cfg, robot, friction_rate, python_then_compiled):
+    """Torques, as Python and compiled, against the equations of the module docstring written out here, on random
     states: inverse dynamics + PD + the friction feed-forward + the viscous term, clipped; saturation counted,
     and the adapted friction, float for float."""
+    python, fast = python_then_compiled(lambda: _control_law_against_its_equations(cfg, robot, friction_rate))
+    assert python == fast and 0 < fast < 200
+
+
+def _control_law_against_its_equations(cfg, robot, friction_rate) -> int:
     rng = np.random.default_rng(6)
     kp, kd = np.array(cfg.robot.kp), np.array(cfg.robot.kd)
     coulomb, viscous = rng.uniform(0.0, 1.0, 7), rng.uniform(-0.2, 0.2, 7)
@@ -123,4 +128,5 @@ def test_the_control_law_is_its_vector_form_bit_for_bit(cfg, robot, friction_rat
             want = np.clip(want, -robot.torque_limits, robot.torque_limits)
         assert controller.torque(q, qd, q_des, qd_des, qdd_des).tolist() == want.tolist()
         assert controller.friction.tolist() == friction.tolist()
-    assert controller.saturated_steps == saturated and 0 < saturated < 200
+    assert controller.saturated_steps == saturated
+    return saturated

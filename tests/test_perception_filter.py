@@ -284,10 +284,10 @@ def test_a_crossing_asked_for_until_a_time_is_the_full_horizons_crossing(cfg):
     assert compared > 50 and later > 50
 
 
-def test_flight_jacobian_matches_finite_differences_and_its_python():
+def test_flight_jacobian_matches_finite_differences_and_its_python(python_then_compiled):
     """Φ of a 5 ms flight step against central differences of the propagation (drag, Magnus, no bounce), and the
-    compiled kernel (where numba is installed) against its own Python, float for float."""
-    from wam_tt.perception.ball_filter import flight_jacobian
+    compiled kernel against its Python, float for float."""
+    from wam_tt.perception import ball_filter
 
     model = ballistics.BallModel()
     filt = BallFilter(belief.of(config.from_dict({})).perception, model, 0.01)
@@ -306,4 +306,5 @@ def test_flight_jacobian_matches_finite_differences_and_its_python():
         # spinning at 300 rad/s; a wrong term of A (drag k |v| dt ~ 7e-3, Magnus C_M |ω| dt ~ 1e-2) is far above
         np.testing.assert_allclose(phi, numeric, atol=1e-4)
         args = (*x[3:].tolist(), model.drag_k, model.magnus, dt)
-        assert flight_jacobian(*args) == getattr(flight_jacobian, "py_func", flight_jacobian)(*args)
+        python, fast = python_then_compiled(lambda: ball_filter.flight_jacobian(*args))   # noqa: B023
+        assert fast == python

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wam_tt import ballistics, compiled, config
+from wam_tt import ballistics, config
 from wam_tt.camera_model import Measurement, cameras_from_config
 from wam_tt.perception import Triangulator
 from wam_tt.world.cameras import CameraRig
@@ -150,9 +150,8 @@ def test_float_triangulation_matches_the_numpy_formulation(cfg):
     assert n_robust > 10  # the consensus path was exercised
 
 
-@pytest.mark.skipif(not compiled.COMPILED, reason="numba is not installed: triangulate is the Python itself")
 @pytest.mark.parametrize("distortion", [0.0, 0.05])
-def test_compiled_triangulation_is_the_python_bit_for_bit(cfg, distortion):
+def test_compiled_triangulation_is_the_python_bit_for_bit(cfg, distortion, python_then_compiled):
     """The compiled kernel against the Python methods it writes out, on frames with false blobs and dropouts, a
     pinhole rig and a lensed one: the same point, covariance, cameras and error, float for float."""
     p = dataclasses.replace(cfg.perception, outlier_rate=0.3, dropout_rate=0.1, distortion=distortion)
@@ -160,18 +159,18 @@ def test_compiled_triangulation_is_the_python_bit_for_bit(cfg, distortion):
     tri = Triangulator(cameras_from_config(p), p.reprojection_threshold, p.pixel_noise)
     b = Launcher(cfg.launcher).sample(7)
     traj = ballistics.propagate(b.pos, b.vel, b.spin, 1.0, ballistics.from_config(cfg), dt=0.005)
-    n_points = n_robust = 0
-    for t, x in zip(traj.times, traj.positions):
-        dets = rig.capture(x, t).detections
-        if len(dets) < 2:
-            continue
-        fast, ref = tri.triangulate(dets), tri._triangulate_python(dets)
-        assert (fast is None) == (ref is None)
-        if ref is None:
-            continue
-        n_points += 1
-        n_robust += len(ref.cameras) < len(dets)
-        assert fast.position.tolist() == ref.position.tolist()
-        assert fast.covariance.tolist() == ref.covariance.tolist()
-        assert (fast.cameras, fast.time, fast.rms_px) == (ref.cameras, ref.time, ref.rms_px)
-    assert n_points > 100 and n_robust > 20
+    frames = [rig.capture(x, t).detections for t, x in zip(traj.times, traj.positions)]
+    frames = [dets for dets in frames if len(dets) >= 2]
+
+    def points():
+        return [tri.triangulate(dets) for dets in frames]
+
+    python, fast = python_then_compiled(points)
+    assert [p is None for p in fast] == [p is None for p in python]
+    pairs = [(f, p) for f, p in zip(fast, python) if p is not None]
+    for f, p in pairs:
+        assert f.position.tolist() == p.position.tolist()
+        assert f.covariance.tolist() == p.covariance.tolist()
+        assert (f.cameras, f.time, f.rms_px) == (p.cameras, p.time, p.rms_px)
+    assert len(pairs) > 100
+    assert sum(len(p.cameras) < len(dets) for dets, p in zip(frames, python) if p is not None) > 20   # consensus

@@ -421,11 +421,14 @@ def test_a_world_back_in_the_configured_world_carries_nothing_of_the_last_truth(
         np.testing.assert_array_equal(getattr(world.model, name), getattr(scene.model, name), err_msg=name)
 
 
-def test_joint_velocity_filter_is_its_vector_form_bit_for_bit():
-    """The per-joint filter step (compiled where numba is installed) against the vector equations it writes out,
-    over quantised readings of a fast sinusoid: the same floats."""
-    from wam_tt.robot.velocity import JointVelocityEstimator
+def test_joint_velocity_filter_is_its_equations_bit_for_bit(python_then_compiled):
+    """The filter step, as Python and compiled, against its vector equations written out here, over quantised
+    readings of a fast sinusoid: the same floats."""
+    python, fast = python_then_compiled(_velocity_filter_against_its_equations)
+    assert python == fast == 399
 
+
+def _velocity_filter_against_its_equations() -> int:
     dt, n = 0.002, 7
     est = JointVelocityEstimator(n, dt)
     t = np.arange(400) * dt
@@ -440,3 +443,4 @@ def test_joint_velocity_filter_is_its_vector_form_bit_for_bit():
         v = v_predicted + g_v * residual
         a = a + g_a * residual
         assert est.update(q).tolist() == v.tolist()
+    return len(readings) - 1

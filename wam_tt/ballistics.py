@@ -339,10 +339,10 @@ def _bounces(rows: np.ndarray) -> list[Bounce]:
 
 # Per-model constants of the kernels (flight_kernels.model_constants), keyed by id with the model kept alongside
 # (so the id cannot be reused while the entry lives): BallModel is frozen.
-_MODEL_CONSTANTS: dict[int, tuple[BallModel, np.ndarray]] = {}
+_MODEL_CONSTANTS: dict[int, tuple[BallModel, tuple[float, ...]]] = {}
 
 
-def _model_constants(model: BallModel) -> np.ndarray:
+def _model_constants(model: BallModel) -> tuple[float, ...]:
     entry = _MODEL_CONSTANTS.get(id(model))
     if entry is not None and entry[0] is model:
         return entry[1]

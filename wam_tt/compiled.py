@@ -1,32 +1,78 @@
-"""numba where it is installed: the `jit` decorator of the project's numerical kernels, and `hypot`.
+"""The project's numerical kernels, compiled by numba in processes that run many trials, and `hypot`.
 
-A kernel is written once, on plain floats, tuples and small arrays, and `jit` compiles it (nopython, no
-fast-math, cached on disk); without numba, or with NUMBA_DISABLE_JIT=1, it runs as the Python it is. Without
-fast-math numba reorders no operation and fuses no multiply-add into an FMA, so a compiled kernel gives the
-interpreted one's floats bit for bit, with one exception that this module removes: `math.hypot` compiles to the
-C library's hypot, which is not Python's correctly rounded one (they differ in the last bit for about 0.2 % of
-pairs), so kernels call `hypot` below, Python's algorithm written out.
+A kernel is a function written once, on plain floats, tuples and small numpy arrays, and marked `@jit`; it runs as
+the Python it is until `enable()` switches every kernel to its numba-compiled form (nopython, no fast-math, cached
+on disk). Compiled or not, a kernel gives the same floats: without fast-math numba reorders no operation and fuses
+no multiply-add into an FMA, with one exception that this module removes: `math.hypot` compiles to the C library's
+hypot, which is not Python's correctly rounded one (they differ in the last bit for about 0.2 % of pairs), so
+kernels call `hypot` below, Python's algorithm written out.
+
+Why a switch and not always compiled: importing numba and loading the compiled kernels costs a process about
+0.6 s (compiling them, the first time after a change, about 10 s), which pays for itself only over a batch of
+trials; `episode.run_trial` switches on from a process's `episode.COMPILE_FROM_TRIAL`th trial (eval workers,
+learning, benchmarks), so one trial or a short script runs as before. numba is optional: without it `enable`
+returns False and everything stays Python.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+from collections.abc import Callable
 
-try:  # an accelerator, not a requirement: without numba the kernels run as the Python they are
-    import numba
-except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None
-
-
-#: whether kernels are compiled (numba installed, and not switched off by NUMBA_DISABLE_JIT)
-COMPILED = numba is not None and not numba.config.DISABLE_JIT
+_KERNELS: list[Callable] = []          # every @jit function, in its Python form
+_COMPILED: dict[Callable, Callable] = {}  # the Python form -> numba's dispatcher, once enable() made them
+_active = False
 
 
-def jit(fn):
-    """`fn` compiled (nopython, no fast-math, cached on disk so later processes load it), or `fn` itself."""
-    if not COMPILED:
-        return fn
-    return numba.njit(cache=True, fastmath=False)(fn)
+def jit(fn: Callable) -> Callable:
+    """Mark `fn` as a kernel: returned as it is, switched to its compiled form by `enable`."""
+    _KERNELS.append(fn)
+    return fn
+
+
+def active() -> bool:
+    """Whether the kernels run compiled."""
+    return _active
+
+
+def enable() -> bool:
+    """Switch every kernel to its compiled form (each compiles, or loads from numba's cache, at its first call).
+    Returns whether they run compiled: False without numba."""
+    global _active
+    if _active:
+        return True
+    try:
+        import numba
+    except ImportError:
+        return False
+    if not _COMPILED:
+        for fn in _KERNELS:
+            _COMPILED[fn] = numba.njit(cache=True, fastmath=False)(fn)
+    _rebind(_COMPILED)
+    _active = True
+    return True
+
+
+def disable() -> None:
+    """Back to the Python forms (tests compare the two)."""
+    global _active
+    _rebind({compiled: fn for fn, compiled in _COMPILED.items()})
+    _active = False
+
+
+def _rebind(forms: dict[Callable, Callable]) -> None:
+    """Every module-level name bound to a kernel, in the kernels' own modules and wherever they were imported
+    into, bound to its other form: callers look kernels up by name at each call, and a compiled kernel resolves
+    the kernels it calls when it compiles, from the names then bound (the compiled ones)."""
+    by_id = {id(old): new for old, new in forms.items()}
+    for module in list(sys.modules.values()):
+        if not getattr(module, "__name__", "").startswith("wam_tt"):
+            continue
+        names = module.__dict__
+        for name, value in list(names.items()):
+            if id(value) in by_id:
+                names[name] = by_id[id(value)]
 
 
 _SPLIT = 134217729.0   # 2**27 + 1: Veltkamp's constant, splits a double into two 26-bit halves

@@ -18,7 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from wam_tt import ballistics, belief, installation
+from wam_tt import ballistics, belief, compiled, installation
 from wam_tt.config import Config, ConfigError, arm_joints
 from wam_tt.package_data import DATA_DIR, PACKAGE_DIR
 from wam_tt.strategy import demonstration
@@ -44,6 +44,13 @@ from wam_tt.world.sim import SimulationError, World
 
 SCENARIOS = ("launcher", "hanging", "replay")
 DEFAULT_BALL_STATES = DATA_DIR / "real_serves.json"
+
+#: a process runs its numerical kernels compiled (wam_tt.compiled) from its this-many-th trial on: loading them
+#: costs ~0.6 s once and saves ~20 % of each trial's time (~30 ms of a launcher trial), so a batch gains and a
+#: single trial or a short script does not pay; switching after as many trials as the load would have paid for
+#: bounds the loss either way
+COMPILE_FROM_TRIAL = 20
+_trials_started = 0
 
 
 class TrialCrash(RuntimeError):
@@ -201,6 +208,10 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     """One seeded trial. The strike primitive is `primitive` if given, else the file `strategy.primitive` if
     set, else the one imitated from the demonstration."""
     wall0 = time.perf_counter()
+    global _trials_started  # per process: how many trials it has started (COMPILE_FROM_TRIAL)
+    _trials_started += 1
+    if _trials_started == COMPILE_FROM_TRIAL:
+        compiled.enable()
     cfg = scenario_config(cfg, scenario)
     scene = scene_for(cfg)
     trial_truth = world_truth.draw(cfg, seed)

@@ -2,8 +2,8 @@
 
 These are the numerical kernels behind `ballistics.propagate`, `propagate_state` and `plane_crossing` (the ball
 filter's predict step, the plane prediction and most of the planner's work, at the camera rate and above). They
-are written once, on plain floats and tuples, and compiled by numba where it is installed (`wam_tt.compiled`);
-without it the same functions run as Python, and give the same floats (tests/test_ballistics.py runs both).
+are written once, on plain floats and tuples, and run as Python or compiled by numba (`wam_tt.compiled`), with
+the same floats either way (tests/test_ballistics.py runs both).
 
 A ball's state is s = (x, y, z, vx, vy, vz) and its spin w = (wx, wy, wz); the flight coefficients
 c = (k, C_M wx, C_M wy, C_M wz, g_eff) and the model's constants m = `model_constants` (see there) travel with
@@ -26,12 +26,12 @@ LOCATE_MAX_ITER = 40
 BOUNCE_COLUMNS = 10
 
 
-def model_constants(model) -> np.ndarray:
+def model_constants(model) -> tuple[float, ...]:
     """The kernels' view of a `ballistics.BallModel`: (k, C_M, g_eff, contact height, table half width, table half
-    length, radius, table COR, table friction) as one float array."""
-    return np.array([model.drag_k, model.magnus, model.effective_gravity, model.contact_height,
-                     0.5 * model.table_width, 0.5 * model.table_length, model.radius, model.table_cor,
-                     model.table_friction])
+    length, radius, table COR, table friction) as plain floats."""
+    return tuple(float(v) for v in (model.drag_k, model.magnus, model.effective_gravity, model.contact_height,
+                                    0.5 * model.table_width, 0.5 * model.table_length, model.radius,
+                                    model.table_cor, model.table_friction))
 
 
 @jit
@@ -269,19 +269,66 @@ def propagate_grid(x, y, z, vx, vy, vz, wx, wy, wz, duration, dt, bounce, m):
 @jit
 def crossing(x, y, z, vx, vy, vz, wx, wy, wz, plane_y, direction, max_time, dt, bounce, m):
     """The first crossing of the plane y = plane_y moving in ``direction`` within max_time, in steps of dt from
-    t = 0 (the last one cut at max_time): (found, time, state, spin, bounce rows); the last state if not found."""
-    s, w = (x, y, z, vx, vy, vz), (wx, wy, wz)
+    t = 0 (the last one cut at max_time): (found, time, state, spin, bounce rows); the last state if not found.
+
+    Fast path: a step without a bounce that ends on the near side of the plane is the same RK4 step that
+    ``advance`` would take (``rk4`` written out on local floats, operation for operation, so the result is
+    bit-identical), taken here without its bookkeeping; any other step (a bounce or the crossing inside it) goes
+    through ``advance`` from the same state, reusing that first RK4 step.
+    """
+    w = (wx, wy, wz)
     c = coefficients(w, m)
     bounces = np.empty((math.ceil(max_time / dt) + 1, BOUNCE_COLUMNS))
     nb, t = 0, 0.0
+    contact_z = m[3]
+    sq = math.sqrt
+    nk, mx, my, mz, g = c
+    nk = -nk
+    hh, p, q = 0.5 * dt, dt * dt / 6.0, dt / 6.0
     while t < max_time:
         h = max_time - t
         if dt <= h:
             h = dt
         elif h <= 1e-12:
             break
-        crossed, s, w, c, t, nb = advance(s, w, c, t, h, bounce, True, plane_y, direction, rk4(s, h, c), m,
-                                          bounces, nb)
-        if crossed:
-            return True, t, s, w, bounces[:nb]
-    return False, t, s, w, bounces[:nb]
+        else:  # the last step, cut at max_time
+            hh, p, q = 0.5 * h, h * h / 6.0, h / 6.0
+        k = nk * sq(vx * vx + vy * vy + vz * vz)
+        a1x = k * vx + my * vz - mz * vy
+        a1y = k * vy + mz * vx - mx * vz
+        a1z = k * vz + mx * vy - my * vx - g
+        ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
+        k = nk * sq(ux * ux + uy * uy + uz * uz)
+        a2x = k * ux + my * uz - mz * uy
+        a2y = k * uy + mz * ux - mx * uz
+        a2z = k * uz + mx * uy - my * ux - g
+        ux, uy, uz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
+        k = nk * sq(ux * ux + uy * uy + uz * uz)
+        a3x = k * ux + my * uz - mz * uy
+        a3y = k * uy + mz * ux - mx * uz
+        a3z = k * uz + mx * uy - my * ux - g
+        ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
+        k = nk * sq(ux * ux + uy * uy + uz * uz)
+        a4x = k * ux + my * uz - mz * uy
+        a4y = k * uy + mz * ux - mx * uz
+        a4z = k * uz + mx * uy - my * ux - g
+        y1 = y + h * vy + p * (a1y + a2y + a3y)
+        z1 = z + h * vz + p * (a1z + a2z + a3z)
+        s0 = (x, y, z, vx, vy, vz)
+        s1 = (x + h * vx + p * (a1x + a2x + a3x), y1, z1, vx + q * (a1x + 2.0 * (a2x + a3x) + a4x),
+              vy + q * (a1y + 2.0 * (a2y + a3y) + a4y), vz + q * (a1z + 2.0 * (a2z + a3z) + a4z))
+        # a step ending at the table plane may hold a bounce: from above it is located in ``advance``; from at or
+        # below it (a ball past the table, falling) ``bounce_in`` decides without locating anything
+        slow = bounce and z1 <= contact_z and (z > contact_z or bounce_in(s0, s1, h, c, m)[0])
+        if slow or (y - plane_y) * direction < 0 <= (y1 - plane_y) * direction:
+            crossed, s, w, c, t, nb = advance(s0, w, c, t, h, bounce, True, plane_y, direction, s1, m, bounces,
+                                              nb)
+            if crossed:
+                return True, t, s, w, bounces[:nb]
+            x, y, z, vx, vy, vz = s
+            nk, mx, my, mz, g = c
+            nk = -nk
+        else:
+            x, y, z, vx, vy, vz = s1
+            t += h
+    return False, t, (x, y, z, vx, vy, vz), w, bounces[:nb]

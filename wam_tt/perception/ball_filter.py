@@ -133,7 +133,7 @@ def flight_jacobian(vx, vy, vz, wx, wy, wz, k, cm, dt):
     3-8, returned row by row (36 floats).
 
     Written out block by block (M² = [[0, A_v, A_ω], [0, A_v², A_v A_ω], 0]) on plain floats: the 3 × 3 blocks
-    are too small for numpy to pay, and this runs at 200 Hz (compiled where numba is installed). A_v = -k (‖v‖ I
+    are too small for numpy to pay, and this runs at 200 Hz (a kernel: `wam_tt.compiled`). A_v = -k (‖v‖ I
     + v vᵀ/‖v‖) + C_M [ω]×, A_ω = -C_M [v]×.
     """
     speed = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-9)

@@ -13,9 +13,10 @@ per cent at k1 = 0.05). A rig of pinhole cameras (k1 = 0) skips this step entire
 Speed (200 frames per simulated second): everything is plain-float arithmetic on the cached calibration. Each
 detection's two DLT rows enter only through their 3 × 3 normal-equation block and right-hand side, computed once
 per frame; a subset's (depth-weighted) solve sums those blocks and solves the symmetric 3 × 3 system in closed
-form, so the pair search costs a few additions per candidate instead of numpy calls on tiny arrays. Where numba is
-installed, `triangulate` runs the same arithmetic compiled (`triangulation_kernels`), and these methods are the
-reference it is checked against, and the path for the rare frame the kernel hands back.
+form, so the pair search costs a few additions per candidate instead of numpy calls on tiny arrays. Where the
+kernels run compiled (`wam_tt.compiled`), `triangulate` runs the same arithmetic as one compiled kernel
+(`triangulation_kernels`), and these methods are the reference it is checked against, and the path for the rare
+frame the kernel hands back.
 """
 
 from __future__ import annotations
@@ -187,7 +188,7 @@ class Triangulator:
         n = len(detections)
         if n < 2:
             return None
-        if compiled.COMPILED:
+        if compiled.active():
             status, point = self._triangulate_compiled(detections)
             if status != kernels.FALLBACK:
                 return point

@@ -1,4 +1,4 @@
-"""`Triangulator.triangulate`'s arithmetic as one kernel, compiled by numba where it is installed
+"""`Triangulator.triangulate`'s arithmetic as one kernel, used where the kernels run compiled
 (`wam_tt.compiled`): the same operations in the same order as the Python methods of `triangulation`, which stay
 the reference (tests/test_perception_triangulation.py checks the two agree bit for bit) and the path for the
 rare frame the kernel hands back (a singular or non-finite 3 × 3 system, which the Python solves with numpy).

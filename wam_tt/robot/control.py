@@ -88,23 +88,16 @@ _NOTHING = np.zeros(0)   # the place of a term the controller does not have
 @jit
 def _control_law(inverse_dynamics, q, qd, q_des, qd_des, kp, kd, feed_forward, friction, direction, has_viscous,
                  viscous, limits):
-    """Joint by joint: tau = inverse dynamics + Kp (q_d - q) + Kd (q̇_d - q̇) [+ f̂ direction] [+ viscous q̇_d],
-    added in that order, then clipped to ±limits. Returns tau, the PD feedback, and whether any joint saturated.
-    The operations of the vector form, element for element (compiled where numba is installed)."""
-    n = len(q)
-    tau, feedback = np.empty(n), np.empty(n)
-    saturated = False
-    for i in range(n):
-        position_feedback, velocity_feedback = kp[i] * (q_des[i] - q[i]), kd[i] * (qd_des[i] - qd[i])
-        feedback[i] = position_feedback + velocity_feedback
-        t = inverse_dynamics[i] + position_feedback + velocity_feedback
-        if feed_forward:
-            t = t + friction[i] * direction[i]
-        if has_viscous:
-            t = t + viscous[i] * qd_des[i]
-        tau[i] = t
-        saturated |= abs(t) > limits[i]
+    """tau = inverse dynamics + Kp (q_d - q) + Kd (q̇_d - q̇) [+ f̂ direction] [+ viscous q̇_d], added in that order,
+    then clipped to ±limits. Returns tau, the PD feedback, and whether any joint saturated (a kernel:
+    `wam_tt.compiled`)."""
+    position_feedback, velocity_feedback = kp * (q_des - q), kd * (qd_des - qd)
+    tau = inverse_dynamics + position_feedback + velocity_feedback
+    if feed_forward:
+        tau = tau + friction * direction
+    if has_viscous:
+        tau = tau + viscous * qd_des
+    saturated = bool((np.abs(tau) > limits).any())
     if saturated:
-        for i in range(n):
-            tau[i] = min(max(tau[i], -limits[i]), limits[i])
-    return tau, feedback, saturated
+        tau = np.minimum(np.maximum(tau, -limits), limits)
+    return tau, position_feedback + velocity_feedback, saturated

@@ -60,22 +60,15 @@ class JointVelocityEstimator:
         if self._q is None:
             self._q = q.copy()
             return self._v.copy()
-        return _track(q, self._q, self._v, self._a, self.dt, 1.0 - self._gain_q, self._gain_v, self._gain_a)
+        self._q, self._v, self._a = _track(q, self._q, self._v, self._a, self.dt, 1.0 - self._gain_q,
+                                           self._gain_v, self._gain_a)
+        return self._v.copy()
 
 
 @jit
 def _track(q, q_est, v, a, dt, keep_q, gain_v, gain_a):
-    """One step of the filter, joint by joint, updating the estimates (q_est, v, a) in place; the velocity now.
-
-    Per joint: predict one period ahead, then correct by the reading's residual (the same operations, in the same
-    order, as the vector form q̂ ← q - (1 - g_q) r, v ← v + a dt + g_v r, a ← a + g_a r, with the residual
-    r = q - (q̂ + (v + a dt / 2) dt)); compiled where numba is installed."""
-    out = np.empty(len(q))
-    for i in range(len(q)):
-        v_predicted = v[i] + a[i] * dt
-        residual = q[i] - (q_est[i] + (v[i] + 0.5 * a[i] * dt) * dt)
-        q_est[i] = q[i] - keep_q * residual
-        v[i] = v_predicted + gain_v * residual
-        a[i] = a[i] + gain_a * residual
-        out[i] = v[i]
-    return out
+    """One step of the filter: predict one period ahead, then correct by the reading's residual. Returns the new
+    (angle, velocity, acceleration) estimates (a kernel: `wam_tt.compiled`)."""
+    v_predicted = v + a * dt
+    residual = q - (q_est + (v + 0.5 * a * dt) * dt)
+    return q - keep_q * residual, v_predicted + gain_v * residual, a + gain_a * residual
