@@ -1,9 +1,11 @@
 """Cost of the closed loop per simulated second, beside bare mj_step of the same scene, and where the time goes.
 
-    python scripts/bench_loop.py [--trials 10] [--duration 3.0] [--profile realistic|ideal] [--json]
+    python scripts/bench_loop.py [--trials 10] [--duration 3.0] [--profile realistic|ideal] [--kernels compiled|python]
+                                 [--json]
 
 The world is the default, realistic one (its truth drawn per trial: docs/realism.md), or with `--profile ideal`
-the world of configs/ideal.toml, the robot's belief.
+the world of configs/ideal.toml, the robot's belief. The numerical kernels (wam_tt.compiled) run compiled, as in
+a batch of trials (numba installed), or with `--kernels python` as in a process's first trials.
 
 1. Whole trials of the launcher scenario (`trial.duration` simulated seconds each, no early stop: the judge's
    verdict is ignored so every trial runs its full length): wall time per simulated second and the real-time
@@ -33,7 +35,7 @@ import mujoco
 import numpy as np
 from _machine import describe
 
-from wam_tt import episode
+from wam_tt import compiled, episode
 from wam_tt.config import PROFILES, load
 from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.perception import Tracker
@@ -134,8 +136,13 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3.0)
     parser.add_argument("--profile", choices=PROFILES, default="realistic",
                         help="the world: realistic (the default) or ideal (configs/ideal.toml)")
+    parser.add_argument("--kernels", choices=("compiled", "python"), default="compiled",
+                        help="the numerical kernels compiled (a batch's trials) or as Python (a process's first)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.kernels == "python":
+        episode.COMPILE_FROM_TRIAL = None   # not from the 20th trial either
+    kernels = "compiled" if args.kernels == "compiled" and compiled.enable() else "python"
     cfg = load(CONFIGS_DIR / "ideal.toml" if args.profile == "ideal" else None, [f"trial.duration={args.duration}"])
     episode.run_trial(cfg, "launcher", 0)   # warm up: scene compilation, caches
     with full_length():
@@ -149,7 +156,7 @@ def main() -> None:
     median = {clock: float(np.median(r)) for clock, r in ratio.items()}
     print(describe())
     print(f"closed loop, launcher, {args.profile} world, {args.trials} trials of {args.duration:.1f} s (run to the "
-          f"end), each paired with bare mj_step of the same scene for as long")
+          f"end), each paired with bare mj_step of the same scene for as long; kernels {kernels}")
     print(f"  {'':34s} {'CPU':>10s} {'wall':>10s}")
     print(f"  {'closed loop, ms per simulated s':34s} {total['cpu'] / sim * 1e3:10.1f} {total['wall'] / sim * 1e3:10.1f}")
     print(f"  {'bare mj_step, ms per simulated s':34s} {total['bare_cpu'] / sim * 1e3:10.1f} "
@@ -163,7 +170,7 @@ def main() -> None:
     for name, seconds in rows:
         print(f"  {name:40s} {seconds / sim_timed * 1e3:7.1f} ms/s  {100 * seconds / wall_timed:5.1f} %")
     if args.json:
-        print(json.dumps({"cpu_ms_per_sim_s": total["cpu"] / sim * 1e3, "ms_per_sim_s": total["wall"] / sim * 1e3,
+        print(json.dumps({"kernels": kernels, "cpu_ms_per_sim_s": total["cpu"] / sim * 1e3, "ms_per_sim_s": total["wall"] / sim * 1e3,
                           "bare_cpu_ms_per_sim_s": total["bare_cpu"] / sim * 1e3,
                           "bare_ms_per_sim_s": total["bare_wall"] / sim * 1e3,
                           "loop_over_bare_cpu": median["cpu"], "loop_over_bare_wall": median["wall"],

@@ -48,8 +48,8 @@ DEFAULT_BALL_STATES = DATA_DIR / "real_serves.json"
 #: a process runs its numerical kernels compiled (wam_tt.compiled) from its this-many-th trial on: loading them
 #: costs ~0.6 s once and saves ~20 % of each trial's time (~30 ms of a launcher trial), so a batch gains and a
 #: single trial or a short script does not pay; switching after as many trials as the load would have paid for
-#: bounds the loss either way
-COMPILE_FROM_TRIAL = 20
+#: bounds the loss either way (None: never)
+COMPILE_FROM_TRIAL: int | None = 20
 _trials_started = 0
 
 
