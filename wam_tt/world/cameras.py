@@ -196,9 +196,13 @@ class DelayLine:
         self._count += 1
 
     def pop_ready(self, now: float) -> list[Frame]:
+        """The frames whose delivery time has come, in delivery order (at most control ticks: none)."""
+        heap = self._heap
+        if not heap or heap[0][0] > now + 1e-12:
+            return []
         out = []
-        while self._heap and self._heap[0][0] <= now + 1e-12:
-            out.append(heapq.heappop(self._heap)[2])
+        while heap and heap[0][0] <= now + 1e-12:
+            out.append(heapq.heappop(heap)[2])
         return out
 
     def __len__(self) -> int:

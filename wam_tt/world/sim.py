@@ -9,6 +9,7 @@ commands given to `step` (in a world with the `delay` source, on those of a few 
 from __future__ import annotations
 
 import copy
+import math
 from collections import deque
 
 import mujoco
@@ -64,6 +65,7 @@ class World:
         # live views of MuJoCo's warning counters and accelerations, read after every control period
         self._warning_counts = self.data.warning.number
         self._qacc = self.data.qacc
+        self._zeros = np.zeros(self.model.nv)   # qacc · 0 is 0 while every qacc is finite, NaN otherwise
         self.truth = Truth()
         # the arm's encoder quantum (None: exact angles and velocities) and the commands on their way to the
         # motors (None: no delay), from the truth's arm
@@ -140,7 +142,7 @@ class World:
     def check_stable(self) -> None:
         """Raise SimulationError if MuJoCo warned of bad accelerations or states (call once in a while)."""
         counts = self._warning_counts
-        if counts[_BADQACC] or counts[_BADQPOS] or counts[_BADQVEL] or not np.isfinite(self._qacc).all():
+        if counts[_BADQACC] or counts[_BADQPOS] or counts[_BADQVEL] or not math.isfinite(self._qacc @ self._zeros):
             raise SimulationError(f"simulation unstable at t = {self.data.time:.4f} s")
 
     def encoders(self) -> tuple[np.ndarray, np.ndarray | None]:
@@ -149,7 +151,8 @@ class World:
         quantum = self._encoder_quantum
         if quantum is None:
             return self.data.qpos[self._arm_q].copy(), self.data.qvel[self._arm_v].copy()
-        return np.round(self.data.qpos[self._arm_q] / quantum) * quantum, None
+        # rint: np.round to whole counts without its Python-level dispatch (the same halves-to-even rounding)
+        return np.rint(self.data.qpos[self._arm_q] / quantum) * quantum, None
 
     def joint_velocity_truth(self) -> np.ndarray:
         """The arm's true joint velocities: for the metrics and the recorder only, never for the brain."""
