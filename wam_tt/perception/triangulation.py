@@ -211,6 +211,7 @@ class Triangulator:
         return status, Point3(np.array(x), cov, used, float(detections[0].capture_time), rms)
 
     def _triangulate_python(self, detections: Sequence[Measurement]) -> Point3 | None:
+        """`triangulate` in Python: the reference of the compiled kernel."""
         n = len(detections)
         if self._lensed:
             detections = [self._undistorted(d) for d in detections]
