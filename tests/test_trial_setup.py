@@ -38,3 +38,25 @@ def test_a_trial_gives_the_same_result_whatever_trials_ran_before_it_in_the_proc
     alone.pop("wall_s")
     again.pop("wall_s")
     assert again == alone and alone["hit"]
+
+
+def test_a_process_compiles_its_kernels_from_its_20th_trial_with_the_same_result(monkeypatch):
+    """The 19th trial of a process runs the kernels as Python, the 20th switches them on (where numba is
+    installed), and the trial is the same either way."""
+    import importlib.util
+
+    from wam_tt import compiled, episode
+
+    cfg = config.load()
+    was_active = compiled.active()
+    compiled.disable()
+    monkeypatch.setattr(episode, "_trials_started", episode.COMPILE_FROM_TRIAL - 2)
+    try:
+        before, _ = run_trial(cfg, "launcher", 3)
+        assert not compiled.active()
+        after, _ = run_trial(cfg, "launcher", 3)
+        assert compiled.active() == (importlib.util.find_spec("numba") is not None)
+    finally:
+        if not was_active:
+            compiled.disable()
+    assert {**before.to_json(), "wall_s": 0} == {**after.to_json(), "wall_s": 0}

@@ -8,10 +8,14 @@ hypot, which is not Python's correctly rounded one (they differ in the last bit 
 kernels call `hypot` below, Python's algorithm written out.
 
 Why a switch and not always compiled: importing numba and loading the compiled kernels costs a process about
-0.6 s (compiling them, the first time after a change, about 10 s), which pays for itself only over a batch of
-trials; `episode.run_trial` switches on from a process's `episode.COMPILE_FROM_TRIAL`th trial (eval workers,
+0.4 CPU-s (compiling them, the first time after a change, about 8 CPU-s), which pays for itself only over a batch
+of trials; `episode.run_trial` switches on from a process's `episode.COMPILE_FROM_TRIAL`th trial (eval workers,
 learning, benchmarks), so one trial or a short script runs as before. numba is optional: without it `enable`
 returns False and everything stays Python.
+
+numba's disk cache is kept per kernel and checked against the kernel's own source file only: a kernel that calls
+one of another file (`hypot` here) keeps its cached machine code when only that other file changes. After changing
+`hypot`, delete the `*.nbi` and `*.nbc` files under the package's `__pycache__` folders.
 """
 
 from __future__ import annotations
@@ -26,8 +30,12 @@ _active = False
 
 
 def jit(fn: Callable) -> Callable:
-    """Mark `fn` as a kernel: returned as it is, switched to its compiled form by `enable`."""
+    """Mark `fn` as a kernel: returned as it is, switched to its compiled form by `enable` (at once if the kernels
+    already run compiled, for a module imported after the switch)."""
     _KERNELS.append(fn)
+    if _active:
+        _compile_new()
+        return _COMPILED[fn]
     return fn
 
 
@@ -42,15 +50,22 @@ def enable() -> bool:
     global _active
     if _active:
         return True
+    if not _compile_new():
+        return False
+    _rebind(_COMPILED)
+    _active = True
+    return True
+
+
+def _compile_new() -> bool:
+    """numba's (lazily compiling) dispatcher for every kernel that has none yet; False without numba."""
     try:
         import numba
     except ImportError:
         return False
-    if not _COMPILED:
-        for fn in _KERNELS:
+    for fn in _KERNELS:
+        if fn not in _COMPILED:
             _COMPILED[fn] = numba.njit(cache=True, fastmath=False)(fn)
-    _rebind(_COMPILED)
-    _active = True
     return True
 
 
