@@ -148,3 +148,29 @@ def test_float_triangulation_matches_the_numpy_formulation(cfg):
                             f / z * (rot[:, 1] - pc[:, 1:2] / z * rot[:, 2])])
         np.testing.assert_allclose(point.covariance, tri.sigma**2 * np.linalg.inv(j.T @ j), rtol=1e-8, atol=1e-18)
     assert n_robust > 10  # the consensus path was exercised
+
+
+@pytest.mark.parametrize("distortion", [0.0, 0.05])
+def test_compiled_triangulation_is_the_python_bit_for_bit(cfg, distortion, python_then_compiled):
+    """The compiled kernel against the Python methods it writes out, on frames with false blobs and dropouts, a
+    pinhole rig and a lensed one: the same point, covariance, cameras and error, float for float."""
+    p = dataclasses.replace(cfg.perception, outlier_rate=0.3, dropout_rate=0.1, distortion=distortion)
+    rig = CameraRig(p, np.random.default_rng(4))
+    tri = Triangulator(cameras_from_config(p), p.reprojection_threshold, p.pixel_noise)
+    b = Launcher(cfg.launcher).sample(7)
+    traj = ballistics.propagate(b.pos, b.vel, b.spin, 1.0, ballistics.from_config(cfg), dt=0.005)
+    frames = [rig.capture(x, t).detections for t, x in zip(traj.times, traj.positions)]
+    frames = [dets for dets in frames if len(dets) >= 2]
+
+    def points():
+        return [tri.triangulate(dets) for dets in frames]
+
+    python, fast = python_then_compiled(points)
+    assert [p is None for p in fast] == [p is None for p in python]
+    pairs = [(f, p) for f, p in zip(fast, python) if p is not None]
+    for f, p in pairs:
+        assert f.position.tolist() == p.position.tolist()
+        assert f.covariance.tolist() == p.covariance.tolist()
+        assert (f.cameras, f.time, f.rms_px) == (p.cameras, p.time, p.rms_px)
+    assert len(pairs) > 100
+    assert sum(len(p.cameras) < len(dets) for dets, p in zip(frames, python) if p is not None) > 20   # consensus

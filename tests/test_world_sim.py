@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from wam_tt import ballistics
 from wam_tt.config import load
 from wam_tt.episode import initial_ball, scene_for
 from wam_tt.world.sim import SimulationError, World, _as_slice
@@ -75,3 +76,18 @@ def test_a_non_finite_acceleration_without_a_warning_is_seen():
     world.data.qacc[0] = np.nan
     with pytest.raises(SimulationError):
         world.check_stable()
+
+
+def test_the_ball_velocity_is_the_true_states_and_follows_gravity():
+    """`ball_velocity_truth` is `ball_truth().vel` float for float, and after 0.1 s of flight it is the analytic
+    flight's (gravity, drag and Magnus) from the launched state."""
+    cfg = load()
+    world = World(cfg, scene_for(cfg))
+    ball = initial_ball(cfg, "launcher", 0, None)
+    world.reset(ball, np.array(cfg.robot.rest_posture))
+    v0 = world.ball_velocity_truth()
+    np.testing.assert_allclose(v0, ball.vel, atol=1e-5)   # the half step back and forth (World.set_ball)
+    world.step(None, 100)
+    assert world.ball_velocity_truth().tolist() == world.ball_truth().vel.tolist()
+    flown = ballistics.propagate_state(ball.pos, ball.vel, ball.spin, world.time, ballistics.from_config(cfg))[1]
+    np.testing.assert_allclose(world.ball_velocity_truth(), flown, atol=2e-3)

@@ -28,6 +28,8 @@ import math
 
 import numpy as np
 
+from wam_tt.compiled import jit
+
 #: the filter's bandwidth [Hz] (its poles at exp(-2 pi bandwidth dt)): measured over a strike, see above
 DEFAULT_BANDWIDTH = 70.0
 
@@ -58,11 +60,15 @@ class JointVelocityEstimator:
         if self._q is None:
             self._q = q.copy()
             return self._v.copy()
-        dt = self.dt
-        # predict one period ahead, then correct by the reading's residual
-        v_predicted = self._v + self._a * dt
-        residual = q - (self._q + (self._v + 0.5 * self._a * dt) * dt)
-        self._q = q - (1.0 - self._gain_q) * residual
-        self._v = v_predicted + self._gain_v * residual
-        self._a = self._a + self._gain_a * residual
+        self._q, self._v, self._a = _track(q, self._q, self._v, self._a, self.dt, 1.0 - self._gain_q,
+                                           self._gain_v, self._gain_a)
         return self._v.copy()
+
+
+@jit
+def _track(q, q_est, v, a, dt, keep_q, gain_v, gain_a):
+    """One step of the filter: predict one period ahead, then correct by the reading's residual. Returns the new
+    (angle, velocity, acceleration) estimates (a kernel: `wam_tt.compiled`)."""
+    v_predicted = v + a * dt
+    residual = q - (q_est + (v + 0.5 * a * dt) * dt)
+    return q - keep_q * residual, v_predicted + gain_v * residual, a + gain_a * residual

@@ -9,6 +9,7 @@ commands given to `step` (in a world with the `delay` source, on those of a few 
 from __future__ import annotations
 
 import copy
+import math
 from collections import deque
 
 import mujoco
@@ -54,6 +55,7 @@ class World:
         s = self.scene
         self._bq = slice(s.ball_qpos, s.ball_qpos + 7)
         self._bv = slice(s.ball_dof, s.ball_dof + 6)
+        self._bv_linear = slice(s.ball_dof, s.ball_dof + 3)
         # the encoders and motors are read and written at the control rate
         self._arm_q, self._arm_v, self._arm_u = (_as_slice(s.arm_qpos), _as_slice(s.arm_dof),
                                                  _as_slice(s.arm_actuators))
@@ -63,6 +65,7 @@ class World:
         # live views of MuJoCo's warning counters and accelerations, read after every control period
         self._warning_counts = self.data.warning.number
         self._qacc = self.data.qacc
+        self._zeros = np.zeros(self.model.nv)   # qacc · 0 is 0 while every qacc is finite, NaN otherwise
         self.truth = Truth()
         # the arm's encoder quantum (None: exact angles and velocities) and the commands on their way to the
         # motors (None: no delay), from the truth's arm
@@ -139,7 +142,7 @@ class World:
     def check_stable(self) -> None:
         """Raise SimulationError if MuJoCo warned of bad accelerations or states (call once in a while)."""
         counts = self._warning_counts
-        if counts[_BADQACC] or counts[_BADQPOS] or counts[_BADQVEL] or not np.isfinite(self._qacc).all():
+        if counts[_BADQACC] or counts[_BADQPOS] or counts[_BADQVEL] or not math.isfinite(self._qacc @ self._zeros):
             raise SimulationError(f"simulation unstable at t = {self.data.time:.4f} s")
 
     def encoders(self) -> tuple[np.ndarray, np.ndarray | None]:
@@ -148,7 +151,8 @@ class World:
         quantum = self._encoder_quantum
         if quantum is None:
             return self.data.qpos[self._arm_q].copy(), self.data.qvel[self._arm_v].copy()
-        return np.round(self.data.qpos[self._arm_q] / quantum) * quantum, None
+        # rint: np.round to whole counts without its Python-level dispatch (the same halves-to-even rounding)
+        return np.rint(self.data.qpos[self._arm_q] / quantum) * quantum, None
 
     def joint_velocity_truth(self) -> np.ndarray:
         """The arm's true joint velocities: for the metrics and the recorder only, never for the brain."""
@@ -161,9 +165,17 @@ class World:
         qpos = d.qpos[self._bq]
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, qpos[3:])
-        # from the step-mean velocity back to the velocity at this instant (see set_ball)
-        vel = d.qvel[self._bv] + 0.5 * self.timestep * d.qacc[self._bv]
+        vel = self._velocity_now(self._bv)
         return BallState(pos=qpos[:3].copy(), vel=vel[:3].copy(), spin=rot.reshape(3, 3) @ vel[3:])
+
+    def ball_velocity_truth(self) -> np.ndarray:
+        """The ball's true velocity, `ball_truth().vel` without the rest (the cameras' blur and exposure timing
+        want it at every frame)."""
+        return self._velocity_now(self._bv_linear)
+
+    def _velocity_now(self, dofs: slice) -> np.ndarray:
+        # from the step-mean velocity back to the velocity at this instant (see set_ball)
+        return self.data.qvel[dofs] + 0.5 * self.timestep * self.data.qacc[dofs]
 
     def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         site = self.data.site(name)
