@@ -162,6 +162,32 @@ class HangingConfig:
 
 
 @dataclass(frozen=True)
+class PaddleConfig:
+    """Ball-Paddling (the `paddle` scenario): the racket face up, the ball tied to its centre by an elastic string,
+    kept bouncing by a rhythmic movement primitive run open-loop (docs/paddle.md)."""
+
+    stiffness: float = _spec(2.0, lo=0.0, lo_open=True, hi=1000.0,
+                             doc="the string's stiffness when stretched past its rest length [N/m]")
+    rest_length: float = _spec(0.35, lo=0.0, lo_open=True, hi=1.0,
+                               doc="the string's rest length, racket centre to ball centre [m]; slack below")
+    racket_position: tuple[float, float, float] = _spec(
+        (0.3, -2.2, 1.0), doc="the racket centre of the paddle posture, its face up [m]")
+    racket_friction: float = _spec(0.3, lo=0.0, hi=2.0,
+                                   doc="ball on the paddle's rubber, Coulomb (plausible, not measured): the "
+                                       "paddle's racket.friction, which table tennis keeps 0 for the mirror law")
+    start_offset: float = _spec(0.02, lo=0.0, hi=0.1,
+                                doc="trial seeds rest the ball this far at most from the racket centre [m]")
+    duration: float = _spec(60.0, lo=0.0, lo_open=True, hi=600.0, doc="simulated time of a paddle trial [s]")
+    amplitude_scale: float = _spec(1.0, lo=0.0, lo_open=True, hi=3.0,
+                                   doc="the rhythm's amplitude relative to the demonstration's")
+    frequency_scale: float = _spec(1.0, lo=0.0, lo_open=True, hi=3.0,
+                                   doc="the rhythm's frequency relative to the demonstration's")
+    startup: bool = _spec(True, doc="start with the discrete start-up primitive; false: the rhythm alone")
+    demonstration: str = _spec("models/demos/paddle.npz",
+                               doc="paddling demonstration, relative to the package root or absolute")
+
+
+@dataclass(frozen=True)
 class StrategyConfig:
     """The planner and the movement stages (wam_tt.strategy)."""
 
@@ -375,6 +401,7 @@ class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     launcher: LauncherConfig = field(default_factory=LauncherConfig)
     hanging: HangingConfig = field(default_factory=HangingConfig)
+    paddle: PaddleConfig = field(default_factory=PaddleConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
     strategy: StrategyConfig = field(default_factory=StrategyConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -478,6 +505,7 @@ def _check_cross_fields(cfg: Config) -> None:
     _check_scene_geometry(cfg)
     _check_launcher(cfg)
     _check_hanging(cfg)
+    _check_paddle(cfg)
     _check_arm(cfg)
     _check_realism(cfg)
 
@@ -576,6 +604,29 @@ def _check_hanging(cfg: Config) -> None:
     solid = _solid_in_box(cfg, (x - h.disc_radius, y, z - h.disc_radius), (x + h.disc_radius, y, z + h.disc_radius))
     if solid:
         raise ConfigError(f"hanging.anchor: the hanging ball would be inside the {solid}")
+
+
+def _check_paddle(cfg: Config) -> None:
+    """The ball rests on the racket with the string slack, inside the blade, and bounces where nothing stands."""
+    p, racket, radius = cfg.paddle, cfg.racket, cfg.ball.radius
+    resting = racket.thickness / 2 + radius
+    if p.rest_length <= resting:
+        raise ConfigError(f"paddle.rest_length: {p.rest_length:g} m is no longer than the {resting:g} m from the "
+                          "racket centre to the resting ball's: the string would be taut at rest")
+    if p.start_offset > racket.radius - radius:
+        raise ConfigError(f"paddle.start_offset: {p.start_offset:g} m would rest the ball off the "
+                          f"{racket.radius:g} m blade")
+    x, y, z = p.racket_position
+    reach = p.rest_length + 0.1
+    solid = _solid_in_box(cfg, (x - racket.radius, y - racket.radius, z - 0.05),
+                          (x + racket.radius, y + racket.radius, z + reach))
+    if solid:
+        raise ConfigError(f"paddle.racket_position: the ball would bounce inside the {solid}")
+    # a ball that falls off the blade hangs on the string, stretched by its weight
+    hanging = p.rest_length + cfg.ball.mass * cfg.physics.gravity / p.stiffness
+    if z - hanging <= radius:
+        raise ConfigError(f"paddle.racket_position: a ball hanging {hanging:.3g} m below the racket would be in "
+                          "the floor")
 
 
 @functools.lru_cache(maxsize=4)
