@@ -122,7 +122,7 @@ def trial_summary(data: dict) -> list[str]:
 
 @app.command()
 def trial(
-    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay")] = "launcher",
+    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay | paddle")] = "launcher",
     seed: Annotated[int, typer.Option(min=0, help="Trial seed: the trial is a pure function of config and seed.")] = 0,
     config: ConfigOpt = None,
     set_: SetOpt = None,
@@ -139,6 +139,7 @@ def trial(
     from wam_tt import config as config_mod
     from wam_tt import episode
     from wam_tt.config import ConfigError
+    from wam_tt.tasks import paddle
     from wam_tt.world.launcher import BallStateError, load_ball_states
 
     try:
@@ -153,8 +154,11 @@ def trial(
             if scenario != "replay":
                 raise ConfigError("--ball-states is only used with --scenario replay")
             states = load_ball_states(ball_states, cfg)
-        result, ep = episode.run_trial(cfg, scenario, seed, states,
-                                       keep_episode=rrd is not None or video is not None)
+        keep = rrd is not None or video is not None
+        if scenario == paddle.SCENARIO:
+            result, ep = paddle.run_trial(cfg, seed, keep_episode=keep)
+        else:
+            result, ep = episode.run_trial(cfg, scenario, seed, states, keep_episode=keep)
     except (ConfigError, BallStateError) as exc:
         fail(str(exc))
     written = []
@@ -176,7 +180,7 @@ def trial(
     if as_json:
         typer.echo(json.dumps(data))
     else:
-        for line in trial_summary(data):
+        for line in (paddle.summary_lines(data) if scenario == paddle.SCENARIO else trial_summary(data)):
             typer.echo(line)
     for path in written:
         # on stderr with --json, so that stdout stays one JSON object
@@ -188,7 +192,8 @@ def trial(
 @app.command()
 def scene(
     out: Annotated[Path, typer.Option("--out", help="Where to write the standalone MJCF file.")],
-    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay (hanging adds the string)")] = "launcher",
+    scenario: Annotated[str, typer.Option(
+        help="launcher | hanging | replay | paddle (hanging and paddle add their strings)")] = "launcher",
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -196,13 +201,14 @@ def scene(
     from wam_tt import episode
     from wam_tt.config import ConfigError
     from wam_tt.fileio import atomic_write
+    from wam_tt.tasks import paddle
     from wam_tt.world import scene as scene_mod
 
     try:
         cfg = episode.scenario_config(_load_config(config, set_), scenario)
     except ConfigError as exc:
         fail(str(exc))
-    xml = scene_mod.build(cfg).to_xml()
+    xml = (paddle.scene_of(cfg) if scenario == paddle.SCENARIO else scene_mod.build(cfg)).to_xml()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(out, xml)

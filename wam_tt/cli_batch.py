@@ -27,7 +27,7 @@ from wam_tt.cli_options import (
 )
 
 #: scenarios whose ball is never sent back to the opponent's half: their return rate does not apply
-NO_RETURN_SCENARIOS = ("hanging",)
+NO_RETURN_SCENARIOS = ("hanging", "paddle")
 
 
 def warn_above_cores(workers: int | None) -> None:
@@ -53,7 +53,7 @@ def register(app: typer.Typer) -> None:
 def eval_command(
     trials: Annotated[int, typer.Option("--trials", help="Number of trials N (at least 1).")],
     out: Annotated[Path, typer.Option("--out", help="Output directory of the run.")],
-    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay")] = "launcher",
+    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay | paddle")] = "launcher",
     workers: WorkersOpt = None,
     backend: BackendOpt = "local",
     address: AddressOpt = None,

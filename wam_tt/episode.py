@@ -42,7 +42,7 @@ from wam_tt.world.launcher import (
 from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import SimulationError, World
 
-SCENARIOS = ("launcher", "hanging", "replay")
+SCENARIOS = ("launcher", "hanging", "replay", "paddle")
 DEFAULT_BALL_STATES = DATA_DIR / "real_serves.json"
 
 

@@ -37,6 +37,7 @@ from wam_tt import episode, installation
 from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import DirectoryBusy, DirectoryLock, atomic_write
 from wam_tt.strategy.strike_primitive import StrikePrimitive
+from wam_tt.tasks import paddle
 from wam_tt.world import truth as world_truth
 from wam_tt.world.judge import OUTCOMES
 from wam_tt.world.launcher import BallState, BallStateError, load_ball_states
@@ -242,8 +243,11 @@ def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, in
     `primitive` if given (a learning rollout). A crash inside a trial is recorded as `sim_error`, not fatal."""
     wall0 = time.perf_counter()
     try:
-        result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
-                                       keep_episode=rrd is not None, primitive=primitive)
+        if scenario == paddle.SCENARIO:
+            result, ep = paddle.run_trial(cfg, seed, keep_episode=rrd is not None)
+        else:
+            result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
+                                           keep_episode=rrd is not None, primitive=primitive)
         record = {"index": index, **result.to_json()}
     except (ConfigError, BallStateError):
         raise  # bad input, the same for every trial: stop the run

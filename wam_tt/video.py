@@ -115,9 +115,10 @@ def frame_times(time: np.ndarray, slowdown: float, fps: float) -> np.ndarray:
 def _job(cfg: Config, result: TrialResult, episode: Episode, times: np.ndarray, camera: str, width: int,
          height: int, path: str | Path, fps: float | None) -> _Job:
     from wam_tt import episode as episode_mod
+    from wam_tt.tasks import paddle
 
     cfg = episode_mod.scenario_config(cfg, result.scenario)
-    model = episode_mod.scene_for(cfg).model
+    model = (paddle.scene_of(cfg) if result.scenario == paddle.SCENARIO else episode_mod.scene_for(cfg)).model
     cameras = [model.camera(i).name for i in range(model.ncam)]
     if camera not in cameras:
         raise VideoError(f"no camera '{camera}' in the scene (cameras: {', '.join(cameras)})")
@@ -222,7 +223,9 @@ def _frames(job: _Job) -> Iterator[np.ndarray]:
         from wam_tt.world import scene as scene_mod
     except (ImportError, AttributeError) as exc:
         raise _NoContextError(f"cannot import mujoco ({exc})") from None
-    scene = episode_mod.scene_for(job.cfg)
+    from wam_tt.tasks import paddle
+
+    scene = paddle.scene_of(job.cfg) if job.scenario == paddle.SCENARIO else episode_mod.scene_for(job.cfg)
     model = scene.model
     if job.scenario == "hanging":
         # the string is placed per seed; the cached scene is shared, so place it on a private copy
