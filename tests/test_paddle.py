@@ -223,3 +223,20 @@ def test_the_paddle_brain_does_not_reach_the_world():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False, cwd=ROOT,
                           env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+def test_eval_and_recording_of_paddle_trials(tmp_path):
+    """`eval --scenario paddle` counts kept and dropped balls; `trial --rrd` writes a recording Rerun reads."""
+    from wam_tt import recording
+
+    done = _cli("eval", "--scenario", "paddle", "--trials", "2", "--workers", "1", "--out", str(tmp_path / "run"),
+                "--set", "paddle.duration=1.5")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["trials"] == 2 and summary["outcomes"].get("kept", 0) + summary["outcomes"].get("dropped", 0) == 2
+    records = [json.loads(line) for line in (tmp_path / "run" / "trials.jsonl").read_text().splitlines()]
+    assert all(r["scenario"] == "paddle" and "bounces" in r for r in records)
+    rrd = tmp_path / "paddle.rrd"
+    done = _cli("trial", "--scenario", "paddle", "--set", "paddle.duration=1.5", "--rrd", str(rrd))
+    assert done.returncode == 0, done.stderr
+    assert recording.check_recording(rrd) == 1
