@@ -33,8 +33,8 @@ N_WEIGHTS = 10
 STARTUP_SETTLED = 0.02
 #: width h of the von Mises bases: at the rhythmic primitive's default (2.5 per basis, 25 here) the normalised
 #: bases leave a ripple at 10 times the rhythm's frequency that its spring passes, and the joints' desired
-#: accelerations come out 5 times the demonstration's (rms 52 against 11 rad/s^2 on J2, measured); h = 6 gives
-#: the demonstration's (10.5 rad/s^2) and its positions to 0.1 mm of racket height
+#: accelerations come out 5 times the demonstration's (rms 150 against 31 rad/s^2 on J4, twice its motor's torque
+#: limit, measured); h = 6 gives the demonstration's (30.6 rad/s^2) and its racket height swing to 0.1 mm
 BASIS_WIDTH = 6.0
 
 
