@@ -7,7 +7,9 @@ racket and stretch the string), then it settles into the rhythm, amplitude `--am
 arm follows through the racket inverse kinematics (robot/ik.py, face up, the spare joints kept near the rest
 posture), sampled at the control rate; the file keeps the joint angles, as a kinesthetic recording would.
 
-    python scripts/make_paddle_demo.py [--out models/demos/paddle.npz] [--figure docs/img/paddle_demo.png]
+Both go under out/ unless told otherwise; to replace the shipped demonstration and its figure:
+
+    python scripts/make_paddle_demo.py --out models/demos/paddle.npz --figure docs/img/paddle_demo.png
 """
 
 from __future__ import annotations
@@ -164,8 +166,8 @@ def figure(demo: dict[str, np.ndarray], path: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=ROOT / "wam_tt" / "models" / "demos" / "paddle.npz")
-    parser.add_argument("--figure", type=Path, default=ROOT / "docs" / "img" / "paddle_demo.png")
+    parser.add_argument("--out", type=Path, default=ROOT / "out" / "demos" / "paddle.npz")
+    parser.add_argument("--figure", type=Path, default=ROOT / "out" / "paddle_demo.png")
     parser.add_argument("--config", type=Path, default=None, help="TOML configuration (the paddle posture)")
     parser.add_argument("--amplitude", type=float, default=Teacher.amplitude, help="the rhythm's amplitude [m]")
     parser.add_argument("--frequency", type=float, default=Teacher.frequency, help="the rhythm's frequency [Hz]")

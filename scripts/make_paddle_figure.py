@@ -6,7 +6,9 @@ the string, and the rhythm keeps it bouncing, stretching the string at every ape
 rhythm alone from rest. Heights are of the racket centre and the ball centre (ground truth), the racket's from the
 arm's measured joint angles through its kinematics.
 
-    python scripts/make_paddle_figure.py [--out docs/img/paddle_heights.png] [--seconds 8]
+    python scripts/make_paddle_figure.py [--seconds 8] [--seed 0] [--out out/paddle_heights.png]
+
+It writes under out/ unless told otherwise; the figure of docs/paddle.md is `--out docs/img/paddle_heights.png`.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def heights(cfg: config_mod.Config, seed: int) -> tuple[np.ndarray, np.ndarray, 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "paddle_heights.png")
+    parser.add_argument("--out", type=Path, default=ROOT / "out" / "paddle_heights.png")
     parser.add_argument("--seconds", type=float, default=8.0, help="simulated time shown [s]")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
