@@ -22,9 +22,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from wam_tt import config as config_mod  # noqa: E402
-from wam_tt.strategy.brain import robot_model  # noqa: E402
-from wam_tt.tasks import paddle  # noqa: E402
+from wam_tt import config as config_mod
+from wam_tt.strategy.brain import robot_model
+from wam_tt.tasks import paddle
 
 
 def heights(cfg: config_mod.Config, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
