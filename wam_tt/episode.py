@@ -43,7 +43,7 @@ from wam_tt.world.launcher import (
 from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import SimulationError, World
 
-SCENARIOS = ("launcher", "hanging", "replay")
+SCENARIOS = ("launcher", "hanging", "replay", "paddle")
 DEFAULT_BALL_STATES = DATA_DIR / "real_serves.json"
 
 #: a process runs its numerical kernels compiled (wam_tt.compiled) from its this-many-th trial on: loading them

@@ -38,6 +38,7 @@ from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import DirectoryBusy, DirectoryLock, atomic_write
 from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.strike_primitive import StrikePrimitive
+from wam_tt.tasks import paddle
 from wam_tt.world import truth as world_truth
 from wam_tt.world.judge import OUTCOMES
 from wam_tt.world.launcher import BallState, BallStateError, load_ball_states
@@ -255,8 +256,11 @@ def run_one(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, in
     `sim_error`, not fatal."""
     wall0 = time.perf_counter()
     try:
-        result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
-                                       keep_episode=rrd is not None, primitive=primitive, gating=gating)
+        if scenario == paddle.SCENARIO:
+            result, ep = paddle.run_trial(cfg, seed, keep_episode=rrd is not None)
+        else:
+            result, ep = episode.run_trial(cfg, scenario, seed, list(states) if states else None,
+                                           keep_episode=rrd is not None, primitive=primitive, gating=gating)
         record = {"index": index, **result.to_json()}
     except (ConfigError, BallStateError):
         raise  # bad input, the same for every trial: stop the run
