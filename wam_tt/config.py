@@ -210,6 +210,45 @@ class StrategyConfig:
 
 
 @dataclass(frozen=True)
+class CupConfig:
+    """Ball-in-a-Cup (scenario `cup`, docs/cup.md): the toy on the wrist, its string and ball, the motion's
+    start, the reward, and how the realistic world varies the toy from trial to trial."""
+
+    inner_radius: float = _spec(0.045, lo=0.01, hi=0.15, doc="cup: inner radius [m] (the toy's: 4-5 cm)")
+    depth: float = _spec(0.075, lo=0.01, hi=0.3, doc="cup: inner depth [m] (the toy's: 7-8 cm)")
+    wall_thickness: float = _spec(0.004, lo=0.001, hi=0.02,
+                                  doc="cup: wall and bottom thickness [m]; no tunnelling below (ball radius + "
+                                      "wall / 2) / timestep")
+    mass: float = _spec(0.06, lo=0.0, lo_open=True, hi=1.0, doc="cup: mass [kg]")
+    offset: float = _spec(0.06, lo=0.0, hi=0.5, doc="cup: its bottom from the wrist centre along the last axis [m]")
+    tilt: float = _spec(math.pi / 2, lo=-math.pi, hi=math.pi,
+                        doc="cup: its axis turned from the last axis about the wrist's x axis [rad]")
+    cor: float = _spec(0.4, lo=0.0, hi=1.0, lo_open=True, hi_open=True, doc="normal restitution, ball on cup")
+    friction: float = _spec(0.3, lo=0.0, hi=2.0, doc="Coulomb friction, ball on cup")
+    string_length: float = _spec(0.40, lo=0.1, hi=1.0, doc="string: from its knot under the cup to the ball's "
+                                                            "centre [m]")
+    ball_radius: float = _spec(0.018, lo=0.005, hi=0.05, doc="ball radius [m] (a 36 mm wooden ball)")
+    ball_mass: float = _spec(0.017, lo=0.001, hi=0.2, doc="ball mass [kg] (beech, 0.7 g/cm^3)")
+    rest_posture: tuple[float, ...] = _spec(
+        (0.914, -0.813, -1.044, 1.369, 0.94, -1.271, -0.545),
+        doc="joint posture the motion starts and ends in [rad]: the cup upright 0.52 m in front of the base, "
+            "the wrist well away from its singularity (J6 = 0)")
+    duration: float = _spec(3.0, lo=0.5, hi=20.0, doc="simulated time of a cup trial [s]")
+    reward_alpha: float = _spec(100.0, lo=0.0, lo_open=True,
+                                doc="reward exp(-alpha d^2) of the horizontal ball-cup distance d [m] when the "
+                                    "ball passes the rim going down [1/m^2]: 0.5 at 8.3 cm")
+    demonstration: str = _spec("models/demos/cup.npz",
+                               doc="the teacher's joint trajectory, relative to the package root or absolute")
+    policy: str = _spec("", doc="learned policy file (wam-tt learn --task cup), absolute or relative to the "
+                                "working directory; empty: the one imitated from the demonstration")
+    string_length_error: float = _spec(0.01, lo=0.0, hi=0.05,
+                                       doc="realistic world: the true string off its length by up to [m], per trial")
+    sway: float = _spec(0.01, lo=0.0, hi=0.1,
+                        doc="realistic world: the ball starts swaying with an amplitude of up to this [m], any "
+                            "horizontal direction, per trial")
+
+
+@dataclass(frozen=True)
 class TrialConfig:
     duration: float = _spec(3.0, lo=0.0, lo_open=True, hi=60.0, doc="simulated time of a trial [s]")
 
@@ -379,6 +418,7 @@ class Config:
     strategy: StrategyConfig = field(default_factory=StrategyConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     realism: RealismConfig = field(default_factory=RealismConfig)
+    cup: CupConfig = field(default_factory=CupConfig)
 
     def replace(self, **sections: Any) -> Config:
         return dataclasses.replace(self, **sections)
@@ -479,6 +519,7 @@ def _check_cross_fields(cfg: Config) -> None:
     _check_launcher(cfg)
     _check_hanging(cfg)
     _check_arm(cfg)
+    _check_cup(cfg)
     _check_realism(cfg)
 
 
@@ -604,10 +645,31 @@ def _check_arm(cfg: Config) -> None:
         if len(getattr(robot, key)) != len(joints):
             raise ConfigError(f"robot.{key}: expected {len(joints)} values (one per joint of the '{robot.model}' "
                               f"arm), got {len(getattr(robot, key))}")
-    for i, (q, (name, lower, upper)) in enumerate(zip(robot.rest_posture, joints)):
+    _check_posture("robot.rest_posture", robot.rest_posture, joints)
+
+
+def _check_posture(key: str, posture: tuple[float, ...], joints: tuple[tuple[str, float, float], ...]) -> None:
+    """One angle per joint, each inside its joint's range."""
+    if len(posture) != len(joints):
+        raise ConfigError(f"{key}: expected {len(joints)} values (one per joint of the arm), got {len(posture)}")
+    for i, (q, (name, lower, upper)) in enumerate(zip(posture, joints)):
         if not lower <= q <= upper:
-            raise ConfigError(f"robot.rest_posture[{i}]: {q:g} rad is outside the range of joint {name} "
-                              f"[{lower:g}, {upper:g}]")
+            raise ConfigError(f"{key}[{i}]: {q:g} rad is outside the range of joint {name} [{lower:g}, {upper:g}]")
+
+
+def _check_cup(cfg: Config) -> None:
+    """The ball fits the cup, stays a ball after the realistic world's string change, and the start posture is
+    one the arm can take."""
+    c = cfg.cup
+    if c.ball_radius >= c.inner_radius:
+        raise ConfigError(f"cup.ball_radius: a {c.ball_radius:g} m ball does not fit a cup of inner radius "
+                          f"{c.inner_radius:g} m")
+    if c.string_length - c.string_length_error <= c.depth + c.ball_radius:
+        raise ConfigError(f"cup.string_length: {c.string_length:g} m (less up to {c.string_length_error:g}) is too "
+                          f"short for the ball to hang below a {c.depth:g} m deep cup")
+    if c.ball_mass <= cfg.physics.air_density * 4.0 / 3.0 * math.pi * c.ball_radius**3:
+        raise ConfigError(f"cup.ball_mass: {c.ball_mass:g} kg is lighter than the air the ball displaces")
+    _check_posture("cup.rest_posture", c.rest_posture, arm_joints(cfg.robot.model))
 
 
 def _check_perception(cfg: Config) -> None:

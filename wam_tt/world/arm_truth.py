@@ -54,16 +54,17 @@ class ArmTruth:
         derives from masses and gears (subtree masses, inverse weights, actuator acceleration) are recomputed."""
         nominal = scene.model
         dof, links, motors = scene.arm_dof, model.jnt_bodyid[scene.arm_joint_ids], scene.arm_actuators
-        racket = model.body(_RACKET_BODY).id
         model.dof_frictionloss[dof] = nominal.dof_frictionloss[dof] if self.coulomb is None else self.coulomb
         model.dof_damping[dof] = nominal.dof_damping[dof] * _ones(self.damping_scale)
         model.body_mass[links] = nominal.body_mass[links] * _ones(self.link_mass_scale)
         model.body_inertia[links] = nominal.body_inertia[links] * np.reshape(_ones(self.link_inertia_scale), (-1, 1))
-        racket_scale = 1.0 if self.racket_mass_scale is None else self.racket_mass_scale
-        model.body_mass[racket] = nominal.body_mass[racket] * racket_scale
-        model.body_inertia[racket] = nominal.body_inertia[racket] * racket_scale
-        model.body_ipos[racket] = nominal.body_ipos[racket] + (0.0 if self.racket_centre_offset is None
-                                                               else self.racket_centre_offset)
+        racket = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, _RACKET_BODY)
+        if racket >= 0:   # an arm with another tool (the Ball-in-a-Cup toy's cup) has no racket to change
+            racket_scale = 1.0 if self.racket_mass_scale is None else self.racket_mass_scale
+            model.body_mass[racket] = nominal.body_mass[racket] * racket_scale
+            model.body_inertia[racket] = nominal.body_inertia[racket] * racket_scale
+            model.body_ipos[racket] = nominal.body_ipos[racket] + (0.0 if self.racket_centre_offset is None
+                                                                   else self.racket_centre_offset)
         model.actuator_gear[motors, 0] = nominal.actuator_gear[motors, 0] * _ones(self.torque_constant)
         mujoco.mj_setConst(model, mujoco.MjData(model))
 

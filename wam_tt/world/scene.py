@@ -199,10 +199,22 @@ def _arm_collision_geoms(spec: mujoco.MjSpec, prefix: str) -> list[str]:
 
 
 def build_spec(cfg: Config) -> mujoco.MjSpec:
+    spec = room_spec(cfg, assets.arm_spec(cfg.robot.model, cfg.racket))
+    _add_launcher(spec.worldbody, cfg)
+    _add_ball(spec.worldbody, cfg)
+    if cfg.hanging.enabled:
+        _add_string(spec, cfg)
+    _add_contacts(spec, cfg, _arm_collision_geoms(spec, assets.ARM_PREFIX[cfg.robot.model]))
+    return spec
+
+
+def room_spec(cfg: Config, arm: mujoco.MjSpec) -> mujoco.MjSpec:
+    """The room every scenario plays in: `arm` (an arm spec with its end effector) mounted as configured, the
+    simulator's options, floor, lights, cameras and table."""
     robot = cfg.robot
     prefix = assets.ARM_PREFIX[robot.model]
     # the arm's spec is the root of the scene: its names stay as they are (wam_j1 ...), no attach prefix
-    spec = assets.arm_spec(robot.model, cfg.racket)
+    spec = arm
     spec.modelname = "wam_tt"
     base = spec.body(f"{prefix}_base")
     base.pos = list(robot.mount_pos)
@@ -219,12 +231,6 @@ def build_spec(cfg: Config) -> mujoco.MjSpec:
     world.add_camera(name="overview", pos=[2.6, -4.3, 2.4], xyaxes=[0.86, 0.5, 0, -0.2, 0.35, 0.91])
     world.add_camera(name="side", pos=[3.8, -0.6, 1.3], xyaxes=[0, 1, 0, -0.2, 0, 1])
     _add_table(world, cfg)
-    _add_launcher(world, cfg)
-
-    _add_ball(world, cfg)
-    if cfg.hanging.enabled:
-        _add_string(spec, cfg)
-    _add_contacts(spec, cfg, _arm_collision_geoms(spec, prefix))
     return spec
 
 
@@ -290,7 +296,12 @@ class Scene:
 
 
 def build(cfg: Config) -> Scene:
-    spec = build_spec(cfg)
+    return compile_scene(cfg, build_spec(cfg), (BALL, TABLE, NET, FLOOR, RACKET))
+
+
+def compile_scene(cfg: Config, spec: mujoco.MjSpec, geom_names: tuple[str, ...]) -> Scene:
+    """`spec` (a room with an arm and a free ball) compiled, with the indices of the arm, the ball and the geoms
+    `geom_names`."""
     model = spec.compile()
     names = assets.joint_names(model, cfg.robot.model)
     joints = [model.joint(n) for n in names]
@@ -301,7 +312,7 @@ def build(cfg: Config) -> Scene:
             raise ValueError(f"joint {j.name} needs exactly one actuator, has {len(ids)}")
         actuators.append(ids[0])
     ball_joint = model.joint(BALL_JOINT)
-    geoms = {name: model.geom(name).id for name in (BALL, TABLE, NET, FLOOR, RACKET)}
+    geoms = {name: model.geom(name).id for name in geom_names}
     ball_body = model.body(BALL).id
     return Scene(config=cfg, spec=spec, model=model,
                  arm_qpos=np.array([j.qposadr[0] for j in joints]),
