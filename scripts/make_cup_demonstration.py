@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from wam_tt.config import Config
 from wam_tt.tasks.cup_brain import cup_robot_model
@@ -26,13 +27,14 @@ from wam_tt.tasks.cup_brain import cup_robot_model
 RATE = 500.0
 DURATION = 2.2          # [s] the motion, from rest to rest
 # the teacher's motion (cup centre relative to its start: sideways, across the table, and up)
-SWING_AMPLITUDE = 0.19  # [m] of the back-and-forth swing
-SWING_RAMP = 0.9        # [s] over which the swing grows to its amplitude
-PULL_START, PULL_TIME = 1.14, 0.18       # [s] the pull up
-PULL_Y, PULL_Z = 0.17, 0.29              # [m] how far forward and up the pull takes the cup
-CATCH_START, CATCH_TIME = 1.57, 0.20     # [s] the move under the ball
-CATCH_Y, CATCH_Z = 0.30, 0.04            # [m] where the cup waits for it (from the start)
+SWING_AMPLITUDE = 0.117  # [m] of the back-and-forth swing
+SWING_RAMP = 1.10  # [s] over which the swing grows to its amplitude
+PULL_START, PULL_TIME = 1.181, 0.211  # [s] the pull up
+PULL_Y, PULL_Z = 0.162, 0.225  # [m] how far forward and up the pull takes the cup
+CATCH_START, CATCH_TIME = 1.399, 0.219  # [s] the move under the ball
+CATCH_Y, CATCH_Z = 0.219, -0.016  # [m] where the cup waits for it (from the start)
 IK_DAMPING = 1e-4       # of the damped least squares (its singular values are 0.1-1)
+IK_STEP, IK_ITERATIONS, IK_TOLERANCE = 0.01, 10, 1e-6   # [s], per knot, [m] and [rad]
 
 
 def min_jerk(x: np.ndarray) -> np.ndarray:
@@ -54,27 +56,29 @@ def cup_path(t: np.ndarray, string_length: float, gravity: float) -> np.ndarray:
 
 def joint_trajectory(cfg: Config, t: np.ndarray) -> np.ndarray:
     """The teacher's cup path as joint angles, by damped least squares from the start posture: the cup's
-    position and its axis (upright) are tracked, its turn about the axis is left free (the toy is round)."""
+    position and its axis (upright) are tracked, its turn about the axis is left free (the toy is round). Solved
+    every IK_STEP seconds (each from the last: a continuous motion) and joined by a cubic spline."""
     robot = cup_robot_model(cfg.robot, cfg.racket, cfg.cup)
     rest = np.array(cfg.cup.rest_posture)
     q = rest.copy()
     start, _ = robot.racket_pose(q)
-    path = start + cup_path(t, cfg.cup.string_length, cfg.physics.gravity)
+    knots = np.arange(0.0, t[-1] + IK_STEP / 2, IK_STEP)
+    path = start + cup_path(knots, cfg.cup.string_length, cfg.physics.gravity)
     up = np.array([0.0, 0.0, 1.0])
-    out = np.empty((len(t), len(q)))
+    out = np.empty((len(knots), len(q)))
     for k, goal in enumerate(path):
-        for _ in range(50):
+        for _ in range(IK_ITERATIONS):
             pos, rot, jac = robot.racket_pose_and_jacobian(q)
             axis = rot[:, 2]
             free = np.eye(3) - np.outer(axis, axis)   # no error, no constraint, about the cup's own axis
             task = np.vstack([jac[:3], free @ jac[3:]])
             err = np.concatenate([goal - pos, np.cross(axis, up)])
-            if np.linalg.norm(err) < 1e-8:
+            if np.linalg.norm(err) < IK_TOLERANCE:
                 break
             inv = task.T @ np.linalg.inv(task @ task.T + IK_DAMPING * np.eye(6))
             q = q + inv @ err + 0.1 * (np.eye(len(q)) - inv @ task) @ (rest - q)
         out[k] = q
-    return out
+    return CubicSpline(knots, out, axis=0, bc_type="clamped")(t)
 
 
 def figure(path: Path, t: np.ndarray, q: np.ndarray, cup: np.ndarray) -> None:

@@ -73,6 +73,10 @@ NOT_SCRAMBLED = {
     "perception.render_width": "the rendered rig's only",
     "perception.render_height": "the rendered rig's only",
 }
+# the Ball-in-a-Cup scenario's own section: the table-tennis Brain is never built from it (tasks/cup_brain.py reads
+# the cup's size, mass, mounting and start posture)
+NOT_SCRAMBLED |= {f"cup.{f.name}": "the cup scenario's section; the table-tennis brain never reads it"
+                  for f in dataclasses.fields(config_mod.CupConfig)}
 
 
 def _belief_keys() -> set[str]:

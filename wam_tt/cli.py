@@ -90,6 +90,10 @@ def _yes_no(value: bool | None) -> str:
 
 def trial_summary(data: dict) -> list[str]:
     """A trial record (`trial --json`) as lines for a reader: units, and the precision the figures carry."""
+    if data["scenario"] == "cup":
+        from wam_tt.tasks.cup import trial_summary as cup_summary
+
+        return cup_summary(data)
     landing = data.get("landing_xy")
     off = (f" ({100 * math.dist(landing, data['target_xy']):.1f} cm from the target)"
            if landing is not None else "")
@@ -122,7 +126,7 @@ def trial_summary(data: dict) -> list[str]:
 
 @app.command()
 def trial(
-    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay")] = "launcher",
+    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay | cup")] = "launcher",
     seed: Annotated[int, typer.Option(min=0, help="Trial seed: the trial is a pure function of config and seed.")] = 0,
     config: ConfigOpt = None,
     set_: SetOpt = None,

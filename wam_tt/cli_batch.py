@@ -27,7 +27,7 @@ from wam_tt.cli_options import (
 )
 
 #: scenarios whose ball is never sent back to the opponent's half: their return rate does not apply
-NO_RETURN_SCENARIOS = ("hanging",)
+NO_RETURN_SCENARIOS = ("hanging", "cup")
 
 
 def warn_above_cores(workers: int | None) -> None:
@@ -103,6 +103,8 @@ def eval_command(
     typer.echo(f"  world       {world_text(spec.cfg)}")
     typer.echo(f"  hit rate    {rate(s['hit_rate'])}")
     typer.echo(f"  return rate {rate(s['return_rate']) if returns_apply else f'- (n/a: the {scenario} ball is not returned)'}")
+    if "caught_rate" in s:
+        typer.echo(f"  caught rate {rate(s['caught_rate'])}")
     typer.echo("  outcomes    " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v))
     if s["net_before_hit"]:
         typer.echo(f"  {s['net_before_hit']} incoming balls touched the net before the hit; return rate of the "
@@ -142,6 +144,8 @@ def world_text(cfg: Any) -> str:
 
 def learn_command(
     out: Annotated[Path, typer.Option("--out", help="Output directory of the learning run.")],
+    task: Annotated[str, typer.Option(help="strike | cup (Ball-in-a-Cup: --rollouts, --seed, --resume, --config, "
+                                           "--set apply)")] = "strike",
     scenario: Annotated[str, typer.Option(help="launcher | hanging | replay: the ball distribution")] = "launcher",
     rollouts: Annotated[int, typer.Option("--rollouts", help="Rollouts in all.")] = 200,
     batch: Annotated[int, typer.Option("--batch", help="Rollouts per iteration, run in parallel.")] = 10,
@@ -168,7 +172,14 @@ def learn_command(
     set_: SetOpt = None,
     ball_states: BallStatesOpt = None,
 ) -> None:
-    """Improve the strike primitive by PoWER; checkpoints in DIR, then a held-out check (summary.json)."""
+    """Improve the strike primitive (or the Ball-in-a-Cup policy) by PoWER; checkpoints in DIR, then a held-out
+    check (summary.json)."""
+    if task not in ("strike", "cup"):
+        fail(f"--task must be strike or cup, got '{task}'")
+    if task == "cup":
+        from wam_tt.tasks.cup_cli import learn_cup
+
+        return learn_cup(out, rollouts, seed, resume, config, set_)
     warn_above_cores(workers)
     import numpy as np
 

@@ -243,9 +243,9 @@ class CupConfig:
                                 "working directory; empty: the one imitated from the demonstration")
     string_length_error: float = _spec(0.01, lo=0.0, hi=0.05,
                                        doc="realistic world: the true string off its length by up to [m], per trial")
-    sway: float = _spec(0.01, lo=0.0, hi=0.1,
+    sway: float = _spec(0.005, lo=0.0, hi=0.1,
                         doc="realistic world: the ball starts swaying with an amplitude of up to this [m], any "
-                            "horizontal direction, per trial")
+                            "horizontal direction, per trial (a ball set to hang still sways by millimetres)")
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ from wam_tt.world.launcher import (
 from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import SimulationError, World
 
-SCENARIOS = ("launcher", "hanging", "replay")
+SCENARIOS = ("launcher", "hanging", "replay", "cup")  # cup: Ball-in-a-Cup, wam_tt/tasks/cup.py
 DEFAULT_BALL_STATES = DATA_DIR / "real_serves.json"
 
 
@@ -114,6 +114,15 @@ def scenario_config(cfg: Config, scenario: str) -> Config:
 
 # a Config is frozen and hashable: trials of one configuration share one compiled scene and demonstration
 scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
+
+
+def scenario_scene(cfg: Config, scenario: str) -> scene_mod.Scene:
+    """The compiled scene a scenario's trials run in (Ball-in-a-Cup has its own)."""
+    if scenario == "cup":
+        from wam_tt.tasks import cup
+
+        return cup.scene_for(cfg)
+    return scene_for(cfg)
 
 
 @functools.lru_cache(maxsize=4)
@@ -200,6 +209,10 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
               ) -> tuple[TrialResult, Episode | None]:
     """One seeded trial. The strike primitive is `primitive` if given, else the file `strategy.primitive` if
     set, else the one imitated from the demonstration."""
+    if scenario == "cup":
+        from wam_tt.tasks import cup
+
+        return cup.run_trial(cfg, seed, keep_episode)
     wall0 = time.perf_counter()
     cfg = scenario_config(cfg, scenario)
     scene = scene_for(cfg)

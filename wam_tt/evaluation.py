@@ -140,6 +140,9 @@ def summarize(records: list[dict], planned: int | None = None) -> dict:
         "landing": landing,
         "sim_s": float(sum(r["sim_s"] for r in records)),
         "wall_s": float(sum(r["wall_s"] for r in records)),
+        # Ball-in-a-Cup trials (tasks/cup.py): the ball caught in the cup
+        **({"caught_rate": _rate(sum(r["outcome"] == "caught" for r in records), n)}
+           if any(r.get("scenario") == "cup" for r in records) else {}),
     }
 
 

@@ -164,7 +164,7 @@ def _chunks_of(rrd: bytes, kind: str) -> list:
 def _log_episode(rec: rr.RecordingStream, cfg: Config, result: TrialResult, ep: Episode) -> None:
     import rerun as rr
 
-    static = _static_scene(cfg)
+    static = _static_scene(cfg, result.scenario)
     out = _Chunks()
     times = rr.TimeColumn(TIMELINE, duration=ep.time)
     _log_link_poses(out, static, ep.q, times)
@@ -199,11 +199,11 @@ class _StaticScene:
 
 
 @functools.lru_cache(maxsize=4)
-def _static_scene(cfg: Config) -> _StaticScene:
+def _static_scene(cfg: Config, scenario: str) -> _StaticScene:
     import rerun as rr
 
     # the episode's own scene (hanging adds the string): the trial's cached compile, not a second one
-    scene = episode_mod.scene_for(cfg)
+    scene = episode_mod.scenario_scene(cfg, scenario)
     model = scene.model
     robot_root = model.body_rootid[model.jnt_bodyid[scene.arm_joint_ids[0]]]
     ball_root = model.body_rootid[scene.ball_body]

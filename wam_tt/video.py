@@ -117,7 +117,7 @@ def _job(cfg: Config, result: TrialResult, episode: Episode, times: np.ndarray, 
     from wam_tt import episode as episode_mod
 
     cfg = episode_mod.scenario_config(cfg, result.scenario)
-    model = episode_mod.scene_for(cfg).model
+    model = episode_mod.scenario_scene(cfg, result.scenario).model
     cameras = [model.camera(i).name for i in range(model.ncam)]
     if camera not in cameras:
         raise VideoError(f"no camera '{camera}' in the scene (cameras: {', '.join(cameras)})")
@@ -222,7 +222,7 @@ def _frames(job: _Job) -> Iterator[np.ndarray]:
         from wam_tt.world import scene as scene_mod
     except (ImportError, AttributeError) as exc:
         raise _NoContextError(f"cannot import mujoco ({exc})") from None
-    scene = episode_mod.scene_for(job.cfg)
+    scene = episode_mod.scenario_scene(job.cfg, job.scenario)
     model = scene.model
     if job.scenario == "hanging":
         # the string is placed per seed; the cached scene is shared, so place it on a private copy

@@ -7,7 +7,8 @@ sees only its joint encoders. The judge watches the true ball in the cup's frame
 
 - `caught`: the ball rests inside the cup at the end of the trial (within the wall, below the rim, slow);
 - the return: exp(-alpha d^2) of the horizontal distance d between the ball's and the cup's centres when the
-  ball first passes the rim's plane going down (Kober & Peters 2009), 1 for a caught ball; a ball that never
+  ball passes the rim's plane going down (Kober & Peters 2009), its last such pass, so that a ball which drops
+  in and is thrown out again scores with where it fell the second time; 1 for a caught ball; a ball that never
   comes above the rim scores with its least distance from the rim's centre instead, so that a motion that
   brings it nearer still scores higher;
 - `min_ball_cup_distance_m`: the least distance between the ball's centre and the cup's (the bottom's).
@@ -114,8 +115,8 @@ class CupJudge:
         self._ball_vel = slice(world.scene.ball_dof, world.scene.ball_dof + 3)
         self.min_distance = math.inf
         self.closest_to_rim = math.inf
+        #: horizontal distance from the cup's axis at the ball's last pass down through the rim's plane
         self.crossing_distance: float | None = None
-        self._above = False
         self._last: np.ndarray | None = None
         self.events: list[Event] = []
         self._twist = np.zeros(6)
@@ -129,16 +130,13 @@ class CupJudge:
         rel, depth = self.ball_in_cup_frame(), self.cfg.cup.depth
         self.min_distance = min(self.min_distance, float(np.linalg.norm(rel)))
         self.closest_to_rim = min(self.closest_to_rim, float(np.linalg.norm(rel - (0.0, 0.0, depth))))
-        if self.crossing_distance is None and self._last is not None:
-            if rel[2] > depth:
-                self._above = True
-            elif self._above and self._last[2] > depth:
-                # down through the rim's plane since the last tick: where, by linear interpolation
-                w = (self._last[2] - depth) / (self._last[2] - rel[2])
-                at = self._last + w * (rel - self._last)
-                self.crossing_distance = float(math.hypot(at[0], at[1]))
-                self.events.append(Event(time=t, kind="rim", pos=tuple(self.data.xpos[self._ball]),
-                                         ball_vel=tuple(self.data.qvel[self._ball_vel])))
+        if self._last is not None and self._last[2] > depth >= rel[2]:
+            # down through the rim's plane since the last tick: where, by linear interpolation
+            w = (self._last[2] - depth) / (self._last[2] - rel[2])
+            at = self._last + w * (rel - self._last)
+            self.crossing_distance = float(math.hypot(at[0], at[1]))
+            self.events.append(Event(time=t, kind="rim", pos=tuple(self.data.xpos[self._ball]),
+                                     ball_vel=tuple(self.data.qvel[self._ball_vel])))
         self._last = rel
 
     def caught(self) -> bool:
@@ -166,7 +164,7 @@ def run_trial(cfg: Config, seed: int, keep_episode: bool = False, policy: CupPol
     scene = scene_for(cfg)
     toy = draw_toy(cfg, seed)
     world = World(cfg, scene, truth=Truth(arm=arm_truth.draw(cfg, seed)))
-    cup_scene.set_string(world.model, toy.string_length, cfg.cup.ball_mass)
+    cup_scene.set_string(world.model, toy.string_length)
     brain = make_brain(cfg, policy or configured_policy(cfg), theta)
     # the ball hangs at rest under the cup of the start posture (swaying through it in the realistic world)
     world.reset(BallState(pos=np.zeros(3), vel=np.zeros(3), spin=np.zeros(3)), brain.rest)
@@ -214,3 +212,17 @@ def run_trial(cfg: Config, seed: int, keep_episode: bool = False, policy: CupPol
                           qd_des=np.array(log["qd_des"]), torque=np.array(log["torque"]),
                           ball_pos=np.array(log["ball"]), stages=[(0.0, "cup motion")], verdict=verdict)
     return result, episode
+
+
+def trial_summary(data: dict) -> list[str]:
+    """A cup trial's JSON object as the lines `wam-tt trial` prints."""
+    crossing = data["rim_crossing_distance_m"]
+    rows = [("outcome", data["outcome"]), ("return", f"{data['return']:.3f}"),
+            ("closest ball-cup distance", f"{100 * data['min_ball_cup_distance_m']:.1f} cm"),
+            ("last pass down the rim", "-" if crossing is None else f"{100 * crossing:.1f} cm from the axis"),
+            ("string", f"{100 * data['string_length_m']:.1f} cm"),
+            ("sway at the start", f"{data['sway_speed_m_s']:.3f} m/s"),
+            ("torque saturation", f"{100 * data['torque_saturation']:.1f} % of the control steps"),
+            ("simulated", f"{data['sim_s']:.2f} s in {data['wall_s']:.2f} s")]
+    width = max(len(label) for label, _ in rows)
+    return [f"cup trial, seed {data['seed']}"] + [f"  {label:<{width}}  {value}" for label, value in rows]

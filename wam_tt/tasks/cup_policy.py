@@ -58,7 +58,7 @@ class CupPolicy:
         import io
 
         buffer = io.BytesIO()
-        np.savez(buffer, weights=self.dmp.weights, start=self.dmp.start, goal=self.dmp.goal,
+        np.savez(buffer, weights=self.dmp.weights.reshape(self.dmp.n_dofs, N_WEIGHTS), start=self.dmp.start, goal=self.dmp.goal,
                  duration=self.dmp.duration, **{k: np.asarray(v) for k, v in meta.items()})
         atomic_write(Path(path), buffer.getvalue())
 

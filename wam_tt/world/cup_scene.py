@@ -26,9 +26,8 @@ STRING = "cup_string"
 SPHERE_DRAG = 0.47
 
 
-#: physics steps in the time constant of the string's limit: at MuJoCo's minimum of 2 the ball's jerk at the end
-#: of a throw blew the simulation up (measured); at 5 it stretches 0.3 mm under the hanging ball
-STRING_TIME_STEPS = 5
+#: physics steps in the time constant of the string's limit: MuJoCo's stable minimum
+STRING_TIME_STEPS = 2
 
 
 def string_solref(timestep: float) -> tuple[float, float]:
@@ -41,12 +40,13 @@ def _add_ball(world: mujoco.MjsBody, cfg: Config) -> None:
     body = world.add_body(name=scene_mod.BALL, pos=[0, 0, 1.0])
     body.add_freejoint(name=scene_mod.BALL_JOINT)
     body.mass = c.ball_mass
+    body.ipos = [0, 0, 0]
     body.inertia = [0.4 * c.ball_mass * c.ball_radius**2] * 3   # a solid wooden ball
     body.explicitinertial = True
     geom = body.add_geom(name=scene_mod.BALL, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[c.ball_radius, 0, 0],
                          rgba=[0.8, 0.15, 0.1, 1], contype=0, conaffinity=0, mass=c.ball_mass)
-    # the sphere's own fluid model, with blunt drag only (c_d 0.47: 3 % of its weight at 4 m/s); MuJoCo's default
-    # box model gives a light ball spun by the cup's wall a lift that grows without bound (measured)
+    # the sphere's own fluid model (rather than MuJoCo's default box), blunt drag only: c_d 0.47, 3 % of the
+    # ball's weight at 4 m/s
     geom.fluid_ellipsoid = 1
     geom.fluid_coefs = [0.5 * SPHERE_DRAG, 0.0, 0.0, 0.0, 0.5]
     body.add_site(name="ball_centre", size=[0.002, 0, 0], group=4)
@@ -74,21 +74,12 @@ def build_spec(cfg: Config) -> mujoco.MjSpec:
 
 def build(cfg: Config) -> scene_mod.Scene:
     scene = scene_mod.compile_scene(cfg, build_spec(cfg), (scene_mod.BALL, *cup_tool.cup_geom_names()))
-    set_string(scene.model, cfg.cup.string_length, cfg.cup.ball_mass)
     return scene
 
 
-def set_string(model: mujoco.MjModel, length: float, ball_mass: float) -> None:
-    """The string's length, and the weight its limit's softness is scaled by: set again after anything that
-    recomputes the model's constants (mj_setConst, as world.arm_truth does); on a trial's own model.
-
-    MuJoCo scales a constraint's softness by the inverse weight of its DoFs in the reference posture qpos0,
-    where this string runs from the zero-posture wrist to the ball's compile-time place (4.5e5 1/kg, measured):
-    its limit would give 3 cm under the hanging ball's weight. The string pulls on the ball, whose inverse
-    weight is its inverse mass."""
-    tendon = model.tendon(STRING).id
-    model.tendon_range[tendon] = (0.0, length)
-    model.tendon_invweight0[tendon] = 1.0 / ball_mass
+def set_string(model: mujoco.MjModel, length: float) -> None:
+    """The string's length, on a trial's own model (World.model), never the scene's shared compile."""
+    model.tendon_range[model.tendon(STRING).id] = (0.0, length)
 
 
 def hanging_ball_position(data: mujoco.MjData, length: float) -> np.ndarray:

@@ -1,0 +1,150 @@
+"""Ball-in-a-Cup end to end (docs/cup.md): the string against a pendulum and its length limit, the judge, the
+imitated motion missing, learning improving the return, the shipped learned policy catching, the command line."""
+
+import json
+import math
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from wam_tt import config as config_mod
+from wam_tt.package_data import PACKAGE_DIR
+from wam_tt.tasks import cup, cup_learning, cup_policy
+from wam_tt.world import cup_scene
+from wam_tt.world.launcher import BallState
+from wam_tt.world.sim import World
+
+LEARNED = PACKAGE_DIR / "models" / "demos" / "cup_learned.npz"
+
+
+def _ideal():
+    return config_mod.load(overrides=['realism.profile="ideal"'])
+
+
+def _held_world(cfg):
+    """The cup scene with the arm held in its start posture and the ball free: (world, knot position)."""
+    world = World(cfg, cup_scene.build(cfg))
+    world.reset(BallState(pos=np.zeros(3), vel=np.zeros(3), spin=np.zeros(3)), np.array(cfg.cup.rest_posture))
+    return world, world.data.site("string_anchor").xpos.copy()
+
+
+def _step_held(world, cfg):
+    world.data.qpos[world.scene.arm_qpos] = cfg.cup.rest_posture
+    world.data.qvel[world.scene.arm_dof] = 0.0
+    mujoco.mj_step(world.model, world.data)
+
+
+def test_the_string_swings_the_ball_with_the_pendulums_period():
+    cfg = _ideal()
+    length, amplitude = cfg.cup.string_length, 0.1
+    world, knot = _held_world(cfg)
+    world.set_ball(BallState(pos=knot + length * np.array([math.sin(amplitude), 0.0, -math.cos(amplitude)]),
+                             vel=np.zeros(3), spin=np.zeros(3)))
+    x, t = [], []
+    while world.time < 4.0:
+        _step_held(world, cfg)
+        x.append(world.ball_position()[0] - knot[0])
+        t.append(world.time)
+    x, t = np.array(x), np.array(t)
+    up = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    period = np.diff(t[up]).mean()
+    # a simple pendulum of length L at 0.1 rad: 2 pi sqrt(L / g) (1 + theta^2 / 16) = 1.2695 s
+    expected = 2 * math.pi * math.sqrt(length / cfg.physics.gravity) * (1 + amplitude**2 / 16)
+    assert period == pytest.approx(expected, rel=2e-3)
+
+
+def test_the_string_is_slack_below_its_length_and_stops_the_ball_at_it():
+    cfg = _ideal()
+    length = cfg.cup.string_length
+    world, knot = _held_world(cfg)
+    start = knot + np.array([0.3, 0.0, -0.1])       # 0.32 m from the knot: slack
+    world.set_ball(BallState(pos=start, vel=np.zeros(3), spin=np.zeros(3)))
+    distances, heights, times = [], [], []
+    while world.time < 0.6:
+        _step_held(world, cfg)
+        p = world.ball_position()
+        distances.append(np.linalg.norm(p - knot))
+        heights.append(p[2])
+        times.append(world.time)
+    distances, heights, times = map(np.array, (distances, heights, times))
+    slack = distances < length - 1e-3
+    # while slack the ball falls freely: z = z0 - g t^2 / 2 (to 1 mm; air drag is a few per mille)
+    free = start[2] - 0.5 * cfg.physics.gravity * times**2
+    assert np.abs(heights[slack] - free[slack]).max() < 1e-3
+    assert slack[:100].all() and not slack.all()     # slack at first, then taut
+    assert distances.max() < length + 1e-3            # the jerk stretches it by under a millimetre
+
+
+def test_the_judge_calls_a_ball_resting_in_the_cup_caught_and_one_beside_it_not():
+    cfg = _ideal()
+    world, _ = _held_world(cfg)
+    centre = world.data.site("cup_centre").xpos.copy()
+    judge = cup.CupJudge(world, cfg)
+    for offset, caught in (((0.0, 0.0, cfg.cup.ball_radius + 0.002), True), ((0.12, 0.0, 0.03), False)):
+        world.set_ball(BallState(pos=centre + offset, vel=np.zeros(3), spin=np.zeros(3)))
+        for _ in range(300):
+            _step_held(world, cfg)
+        mujoco.mj_kinematics(world.model, world.data)
+        assert judge.caught() is caught
+
+
+@pytest.mark.parametrize("profile", ["ideal", "realistic"])
+def test_the_imitated_demonstration_alone_misses(profile):
+    cfg = config_mod.load(overrides=[f'realism.profile="{profile}"'])
+    results = [cup.run_trial(cfg, seed)[0] for seed in range(3)]
+    assert all(r.outcome == "missed" for r in results)
+    assert all(r.extra["min_ball_cup_distance_m"] > cfg.cup.inner_radius for r in results)
+
+
+def test_a_short_learning_run_improves_the_return(tmp_path):
+    spec = cup_learning.CupLearnSpec(config_mod.load(), seed=0, rollouts=40, eval_trials=6)
+    summary = cup_learning.learn(spec, tmp_path / "run")
+    # the same held-out trials, the learned mean policy against the imitated one
+    assert summary["final_mean_return"] > summary["imitation_mean_return"] + 0.05
+    assert (tmp_path / "run" / "learning_curve.png").stat().st_size > 0
+    assert len((tmp_path / "run" / "rollouts.jsonl").read_text().splitlines()) == 40
+
+
+def test_a_resumed_learning_run_ends_as_an_uninterrupted_one(tmp_path):
+    cfg = config_mod.load()
+    whole = cup_learning.learn(cup_learning.CupLearnSpec(cfg, seed=3, rollouts=20, eval_trials=2), tmp_path / "a")
+    cup_learning.learn(cup_learning.CupLearnSpec(cfg, seed=3, rollouts=10, eval_trials=2), tmp_path / "b")
+    resumed = cup_learning.learn(cup_learning.CupLearnSpec(cfg, seed=3, rollouts=20, eval_trials=2), tmp_path / "b",
+                                 resume=True)
+    assert resumed["learning_curve"] == whole["learning_curve"]
+
+
+def test_the_shipped_learned_policy_catches():
+    cfg = config_mod.load()      # the realistic world: string length, sway and the installation's arm vary
+    policy = cup_policy.load(LEARNED, len(cfg.robot.rest_posture))
+    results = [cup.run_trial(cfg, seed, policy=policy)[0] for seed in range(6)]
+    assert sum(r.outcome == "caught" for r in results) >= 5
+
+
+def _wam_tt(*args):
+    return subprocess.run([sys.executable, "-m", "wam_tt", *args], capture_output=True, text=True, check=False,
+                          timeout=300)
+
+
+def test_trial_cup_json_reports_the_outcome_and_the_distance():
+    run = _wam_tt("trial", "--scenario", "cup", "--seed", "2", "--json", "--set", f"cup.policy={LEARNED}")
+    assert run.returncode == 0, run.stderr
+    data = json.loads(run.stdout)
+    assert data["scenario"] == "cup" and data["outcome"] == "caught"
+    assert data["min_ball_cup_distance_m"] < 0.03
+
+
+@pytest.mark.parametrize("args, key", [
+    (["trial", "--scenario", "cup", "--set", "cup.ball_radius=0.046"], "cup.ball_radius"),
+    (["trial", "--scenario", "cup", "--set", "cup.policy=/no/such/policy.npz"], "cup.policy"),
+    (["trial", "--scenario", "cup", "--set", "cup.rest_posture=[0, 0, 0]"], "cup.rest_posture"),
+    (["learn", "--task", "cup", "--out", "OUT", "--rollouts", "0"], "--rollouts"),
+    (["learn", "--task", "bowl", "--out", "OUT"], "--task"),
+])
+def test_bad_cup_input_is_one_line_and_exit_2(tmp_path, args, key):
+    run = _wam_tt(*[str(tmp_path / "out") if a == "OUT" else a for a in args])
+    assert run.returncode == 2
+    assert len(run.stderr.strip().splitlines()) == 1 and key in run.stderr
