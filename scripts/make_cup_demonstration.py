@@ -32,7 +32,7 @@ SWING_RAMP = 1.10  # [s] over which the swing grows to its amplitude
 PULL_START, PULL_TIME = 1.181, 0.211  # [s] the pull up
 PULL_Y, PULL_Z = 0.162, 0.225  # [m] how far forward and up the pull takes the cup
 CATCH_START, CATCH_TIME = 1.399, 0.219  # [s] the move under the ball
-CATCH_Y, CATCH_Z = 0.219, -0.016  # [m] where the cup waits for it (from the start)
+CATCH_Y, CATCH_Z = 0.210, -0.016  # [m] where the cup waits for it (from the start)
 IK_DAMPING = 1e-4       # of the damped least squares (its singular values are 0.1-1)
 IK_STEP, IK_ITERATIONS, IK_TOLERANCE = 0.01, 10, 1e-6   # [s], per knot, [m] and [rad]
 

@@ -134,7 +134,10 @@ def test_trial_cup_json_reports_the_outcome_and_the_distance():
     assert run.returncode == 0, run.stderr
     data = json.loads(run.stdout)
     assert data["scenario"] == "cup" and data["outcome"] == "caught"
-    assert data["min_ball_cup_distance_m"] < 0.03
+    cup_cfg = config_mod.Config().cup
+    # in the cup, the ball's centre is nearer the bottom's centre than the cup's inner rim is
+    assert data["min_ball_cup_distance_m"] < math.hypot(cup_cfg.inner_radius, cup_cfg.depth)
+    assert data["rim_crossing_distance_m"] < cup_cfg.inner_radius
 
 
 @pytest.mark.parametrize("args, key", [

@@ -192,7 +192,8 @@ def trial(
 @app.command()
 def scene(
     out: Annotated[Path, typer.Option("--out", help="Where to write the standalone MJCF file.")],
-    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay (hanging adds the string)")] = "launcher",
+    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay | cup (hanging adds the string, cup "
+                                               "the toy)")] = "launcher",
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -200,13 +201,12 @@ def scene(
     from wam_tt import episode
     from wam_tt.config import ConfigError
     from wam_tt.fileio import atomic_write
-    from wam_tt.world import scene as scene_mod
 
     try:
         cfg = episode.scenario_config(_load_config(config, set_), scenario)
     except ConfigError as exc:
         fail(str(exc))
-    xml = scene_mod.build(cfg).to_xml()
+    xml = episode.scenario_scene(cfg, scenario).to_xml()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(out, xml)

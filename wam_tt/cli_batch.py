@@ -176,6 +176,8 @@ def learn_command(
     check (summary.json)."""
     if task not in ("strike", "cup"):
         fail(f"--task must be strike or cup, got '{task}'")
+    if task == "strike" and scenario == "cup":
+        fail("--scenario cup has no strike to learn: use --task cup")
     if task == "cup":
         from wam_tt.tasks.cup_cli import learn_cup
 

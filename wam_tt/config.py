@@ -234,9 +234,10 @@ class CupConfig:
         doc="joint posture the motion starts and ends in [rad]: the cup upright 0.52 m in front of the base, "
             "the wrist well away from its singularity (J6 = 0)")
     duration: float = _spec(3.0, lo=0.5, hi=20.0, doc="simulated time of a cup trial [s]")
-    reward_alpha: float = _spec(100.0, lo=0.0, lo_open=True,
+    reward_alpha: float = _spec(1000.0, lo=0.0, lo_open=True,
                                 doc="reward exp(-alpha d^2) of the horizontal ball-cup distance d [m] when the "
-                                    "ball passes the rim going down [1/m^2]: 0.5 at 8.3 cm")
+                                    "ball passes the rim going down [1/m^2]: 0.5 at 2.6 cm, the ball's margin "
+                                    "in the cup (docs/cup.md: 100 and 400 learned no catch, 2000 neither)")
     demonstration: str = _spec("models/demos/cup.npz",
                                doc="the teacher's joint trajectory, relative to the package root or absolute")
     policy: str = _spec("", doc="learned policy file (wam-tt learn --task cup), absolute or relative to the "

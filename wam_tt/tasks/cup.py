@@ -8,7 +8,8 @@ sees only its joint encoders. The judge watches the true ball in the cup's frame
 - `caught`: the ball rests inside the cup at the end of the trial (within the wall, below the rim, slow);
 - the return: exp(-alpha d^2) of the horizontal distance d between the ball's and the cup's centres when the
   ball passes the rim's plane going down (Kober & Peters 2009), its last such pass, so that a ball which drops
-  in and is thrown out again scores with where it fell the second time; 1 for a caught ball; a ball that never
+  in and is thrown out again scores with where it fell the second time (a caught ball too: the nearer the
+  axis it fell in, the more a slightly different string or sway leaves it in the cup); a ball that never
   comes above the rim scores with its least distance from the rim's centre instead, so that a motion that
   brings it nearer still scores higher;
 - `min_ball_cup_distance_m`: the least distance between the ball's centre and the cup's (the bottom's).
@@ -33,8 +34,8 @@ from wam_tt import belief, cup_tool, installation
 from wam_tt.config import Config, ConfigError, arm_joints
 from wam_tt.episode import Episode, TrialResult
 from wam_tt.package_data import PACKAGE_DIR
-from wam_tt.tasks.cup_brain import CupBrain
 from wam_tt.tasks import cup_policy
+from wam_tt.tasks.cup_brain import CupBrain
 from wam_tt.tasks.cup_policy import CupPolicy, PolicyError
 from wam_tt.world import arm_truth, cup_scene
 from wam_tt.world.judge import Event, Verdict
@@ -97,10 +98,8 @@ def draw_toy(cfg: Config, seed: int) -> ToyTruth:
     return ToyTruth(length, speed * np.array([math.cos(phi), math.sin(phi), 0.0]))
 
 
-def trial_return(crossing_distance: float | None, closest_to_rim: float, caught: bool, alpha: float) -> float:
+def trial_return(crossing_distance: float | None, closest_to_rim: float, alpha: float) -> float:
     """The return of a trial (module docstring), in [0, 1]."""
-    if caught:
-        return 1.0
     d = crossing_distance if crossing_distance is not None else closest_to_rim
     return math.exp(-alpha * d * d)
 
@@ -194,7 +193,7 @@ def run_trial(cfg: Config, seed: int, keep_episode: bool = False, policy: CupPol
         outcome = "sim_error"
     caught = outcome is None and judge.caught()
     outcome = outcome or ("caught" if caught else "missed")
-    ret = trial_return(judge.crossing_distance, judge.closest_to_rim, caught, cfg.cup.reward_alpha)
+    ret = trial_return(judge.crossing_distance, judge.closest_to_rim, cfg.cup.reward_alpha)
     result = TrialResult(
         seed=seed, scenario=SCENARIO, outcome=outcome, hit=False, returned=False, landing_xy=None, target_xy=[],
         hit_time_s=None, racket_velocity_error=None, prediction_error_m=None, sim_s=world.time,

@@ -45,7 +45,7 @@ class CupBrain:
         self._hold = (q_des[-1], np.zeros(self.robot.nq), np.zeros(self.robot.nq))
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        k = int(round(t / self.dt))
+        k = round(t / self.dt)
         if k >= len(self.q_des):
             return self._hold
         return self.q_des[k], self.qd_des[k], self.qdd_des[k]

@@ -54,8 +54,9 @@ class CupPolicy:
         return CupPolicy(dmp)
 
     def save(self, path: Path, **meta) -> None:
-        from wam_tt.fileio import atomic_write
         import io
+
+        from wam_tt.fileio import atomic_write
 
         buffer = io.BytesIO()
         np.savez(buffer, weights=self.dmp.weights.reshape(self.dmp.n_dofs, N_WEIGHTS), start=self.dmp.start, goal=self.dmp.goal,

@@ -4,7 +4,7 @@ ball hanging from the cup on a string (docs/cup.md).
 The string is a spatial tendon from its knot under the cup to the ball's centre with an upper length limit: no
 force while slack, a one-sided constraint when taut. Measured against a chain of small bodies
 (scripts/make_cup_string_figure.py) it swings with the pendulum's period, stretches under half a millimetre
-when it snaps taut and costs a quarter of the chain's time. The limit's time constant is the shortest MuJoCo
+when it snaps taut and costs two fifths of the chain's time. The limit's time constant is the shortest MuJoCo
 keeps stable, two physics steps, with critical damping: the jerk takes the ball's outward velocity along the
 string and leaves the rest, as an inextensible string does. It is derived from the step, never written down.
 

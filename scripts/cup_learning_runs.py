@@ -1,0 +1,69 @@
+"""Many Ball-in-a-Cup learning runs and their learning curve, as Kober & Peters' Fig. 2 (20 runs on the WAM).
+
+Runs `--runs` learning runs (seeds S, S + 1, ...) of `--rollouts` rollouts each, as `wam-tt learn --task cup`
+does, in `--out`/run_<seed> (a run already finished there is read, not run again), on `--workers` processes.
+Prints the median rollout of the first success and of regular success (a run that never got there counts as
+never: the median is then over the runs that did, and says how many), the final success rates (each run's final
+policy over its own held-out trials) and writes `--out`/learning_runs.png: the median and the 25-75 % spread of
+the runs' return (the mean of the last 10 rollouts) over rollouts.
+
+    python scripts/cup_learning_runs.py --out out/cup_runs [--runs 20] [--rollouts 150] [--seed 0] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from wam_tt import config as config_mod
+from wam_tt.tasks import cup_learning
+
+
+def one_run(out: Path, seed: int, rollouts: int) -> dict:
+    run = out / f"run_{seed}"
+    summary = run / cup_learning.SUMMARY_FILE
+    if summary.exists():
+        return json.loads(summary.read_text())
+    spec = cup_learning.CupLearnSpec(config_mod.load(), seed=seed, rollouts=rollouts)
+    return cup_learning.learn(spec, run, resume=(run / cup_learning.CHECKPOINT_FILE).exists())
+
+
+def median_of(values: list[int | None]) -> str:
+    reached = [v for v in values if v is not None]
+    if not reached:
+        return f"never (0 of {len(values)} runs)"
+    return f"{np.median(reached):.0f} ({len(reached)} of {len(values)} runs got there)"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--rollouts", type=int, default=150)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+    seeds = range(args.seed, args.seed + args.runs)
+    with ProcessPoolExecutor(args.workers) as pool:
+        summaries = list(pool.map(one_run, [args.out] * args.runs, seeds, [args.rollouts] * args.runs))
+    curves = [[{"rollout": r, "return": v, "caught": c} for r, v, c in
+               zip(s["learning_curve"]["rollout"], s["learning_curve"]["return"], s["learning_curve"]["caught"])]
+              for s in summaries]
+    cup_learning.write_learning_curve(args.out / "learning_runs.png", curves, f"{args.runs} runs")
+    rates = np.array([s["final_success_rate"] for s in summaries])
+    print(f"{args.runs} runs of {args.rollouts} rollouts in the {summaries[0]['world']} world")
+    print(f"  first success, median rollout    {median_of([s['first_success_rollout'] for s in summaries])}")
+    print(f"  regular success, median rollout  {median_of([s['regular_success_rollout'] for s in summaries])}")
+    print(f"  final success rate               median {np.median(rates):.0%}, mean {rates.mean():.1%}, "
+          f"min {rates.min():.0%}, max {rates.max():.0%} ({summaries[0]['eval_trials']} trials per run)")
+    print(f"  imitation alone                  mean {np.mean([s['imitation_success']['value'] for s in summaries]):.1%}")
+    print(f"wrote {args.out / 'learning_runs.png'}")
+
+
+if __name__ == "__main__":
+    main()
