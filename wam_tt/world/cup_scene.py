@@ -8,8 +8,8 @@ when it snaps taut and costs two fifths of the chain's time. The limit's time co
 keeps stable, two physics steps, with critical damping: the jerk takes the ball's outward velocity along the
 string and leaves the rest, as an inextensible string does. It is derived from the step, never written down.
 
-The ball meets the cup's bottom and wall (and the arm) through contact pairs by the scene's one-step
-restitution recipe; nothing else in the room is within its reach.
+The ball meets the cup's bottom and wall, and the arm up to the forearm, through contact pairs by the scene's
+one-step restitution recipe; nothing else in the room is within its reach.
 """
 
 from __future__ import annotations
@@ -22,6 +22,9 @@ from wam_tt.config import Config
 from wam_tt.world import scene as scene_mod
 
 STRING = "cup_string"
+#: the links whose collision capsules reach into the cup where it sits on the wrist (the last link's end cap
+#: stands 4 cm into it): the ball meets the cup there, not them (measured: a caught ball came to rest on the cap)
+WRIST_LINKS = (5, 6, 7)
 #: drag coefficient of a sphere at the ball's Reynolds numbers (1e4): F = 0.5 rho c_d A v^2
 SPHERE_DRAG = 0.47
 
@@ -67,8 +70,10 @@ def build_spec(cfg: Config) -> mujoco.MjSpec:
     _add_string(spec, cfg)
     for name in cup_tool.cup_geom_names():
         scene_mod._add_ball_pair(spec, name, cfg.cup.cor, cfg.cup.friction, cfg)
-    for name in scene_mod._arm_collision_geoms(spec, assets.ARM_PREFIX[cfg.robot.model]):
-        scene_mod._add_ball_pair(spec, name, scene_mod.ARM_COR, scene_mod.ARM_FRICTION, cfg)
+    prefix = assets.ARM_PREFIX[cfg.robot.model]
+    for name in scene_mod._arm_collision_geoms(spec, prefix):
+        if not name.startswith(tuple(f"{prefix}_link{i}" for i in WRIST_LINKS)):
+            scene_mod._add_ball_pair(spec, name, scene_mod.ARM_COR, scene_mod.ARM_FRICTION, cfg)
     return spec
 
 
