@@ -39,8 +39,9 @@ def learn_cup(out: Path, rollouts: int, seed: int, resume: bool, config: list[Pa
     if summary is None:
         typer.echo(f"interrupted (checkpoint in {out}); continue with --resume", err=True)
         raise typer.Exit(130)
-    typer.echo(f"{summary['rollouts']} rollouts: first success at rollout {summary['first_success_rollout']}, "
-               f"regular success from rollout {summary['regular_success_rollout']}")
+    first, regular = summary["first_success_rollout"], summary["regular_success_rollout"]
+    typer.echo(f"{summary['rollouts']} rollouts: first success {f'at rollout {first}' if first else 'none'}, "
+               f"regular success {f'from rollout {regular}' if regular else 'not reached'}")
     typer.echo(f"  final policy over {summary['eval_trials']} trials: caught {format_rate(summary['final_success'])}")
     typer.echo(f"  imitation alone, same trials:  caught {format_rate(summary['imitation_success'])}")
     typer.echo(f"wrote {out} (policy: {out / cup_learning.POLICY_FILE})")
