@@ -4,12 +4,17 @@ The teacher moves the cup as a person does: it swings the ball back and forth ac
 string's pendulum frequency, growing the swing, then pulls the cup up and forward, which throws the ball up
 over it on a slack string, and brings the cup down under the falling ball. The cup stays upright throughout.
 The motion is written in the cup's position over time (a handful of timings and distances, below) and turned
-into joint angles by the arm's own inverse kinematics (damped least squares on the cup's position and
-orientation, the spare DoF kept near the start posture), sampled at 500 Hz. Like a kinesthetic demonstration,
+into joint angles by the arm's own inverse kinematics (damped least squares on the cup's position and axis, the
+spare DoFs kept near the start posture), sampled at 500 Hz. The timings and distances came from a cross-entropy
+search in simulation (ten candidates an iteration, twelve iterations, the imitated motion's return in the ideal
+world), its best motion then set 1 cm short on the catch: at 0.219 m the imitation caught 5 of 100 realistic
+trials, at 0.210 m none, as a teacher whose motion almost works. Like a kinesthetic demonstration,
 it is a joint trajectory the robot can replay; like the human one in Kober & Peters (2009), replayed alone it
 does not put the ball in the cup (docs/cup.md shows it).
 
-    python scripts/make_cup_demonstration.py [--out wam_tt/models/demos/cup.npz] [--figure docs/img/cup_demonstration.png]
+    python scripts/make_cup_demonstration.py [--out out/demos/cup.npz] [--figure out/cup_demonstration.png]
+
+The shipped files are made by `--out wam_tt/models/demos/cup.npz --figure docs/img/cup_demonstration.png`.
 """
 
 from __future__ import annotations
@@ -26,13 +31,13 @@ from wam_tt.tasks.cup_brain import cup_robot_model
 
 RATE = 500.0
 DURATION = 2.2          # [s] the motion, from rest to rest
-# the teacher's motion (cup centre relative to its start: sideways, across the table, and up)
-SWING_AMPLITUDE = 0.117  # [m] of the back-and-forth swing
-SWING_RAMP = 1.10  # [s] over which the swing grows to its amplitude
-PULL_START, PULL_TIME = 1.181, 0.211  # [s] the pull up
-PULL_Y, PULL_Z = 0.162, 0.225  # [m] how far forward and up the pull takes the cup
-CATCH_START, CATCH_TIME = 1.399, 0.219  # [s] the move under the ball
-CATCH_Y, CATCH_Z = 0.210, -0.016  # [m] where the cup waits for it (from the start)
+# the teacher's motion (the cup centre from its start: sideways, across the table (x, named y below), and up)
+SWING_AMPLITUDE = 0.117                  # [m] of the back-and-forth swing
+SWING_RAMP = 1.10                        # [s] over which the swing grows to its amplitude
+PULL_START, PULL_TIME = 1.181, 0.211     # [s] the pull up
+PULL_Y, PULL_Z = 0.162, 0.225            # [m] how far sideways and up the pull takes the cup
+CATCH_START, CATCH_TIME = 1.399, 0.219   # [s] the move under the ball
+CATCH_Y, CATCH_Z = 0.210, -0.016         # [m] where the cup waits for it (from the start)
 IK_DAMPING = 1e-4       # of the damped least squares (its singular values are 0.1-1)
 IK_STEP, IK_ITERATIONS, IK_TOLERANCE = 0.01, 10, 1e-6   # [s], per knot, [m] and [rad]
 
@@ -110,13 +115,14 @@ def figure(path: Path, t: np.ndarray, q: np.ndarray, cup: np.ndarray) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("wam_tt/models/demos/cup.npz"))
-    parser.add_argument("--figure", type=Path, default=Path("docs/img/cup_demonstration.png"))
+    parser.add_argument("--out", type=Path, default=Path("out/demos/cup.npz"))
+    parser.add_argument("--figure", type=Path, default=Path("out/cup_demonstration.png"))
     args = parser.parse_args()
     cfg = Config()
     t = np.arange(round(DURATION * RATE) + 1) / RATE
     q = joint_trajectory(cfg, t)
     cup = cup_path(t, cfg.cup.string_length, cfg.physics.gravity)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(args.out, t=t, q=q)
     figure(args.figure, t, q, cup)
     qd = np.gradient(q, t, axis=0)

@@ -1,7 +1,7 @@
 """How to model the Ball-in-a-Cup string: a tendon with a length limit against a chain of small bodies.
 
 Both strings hang the toy's ball (the [cup] section) from a fixed point, on MuJoCo with the scene's step. Three
-measurements, printed and drawn (docs/img/cup_string.png):
+measurements, printed and drawn (`--out`; docs/img/cup_string.png is the shipped one):
 
 - the pendulum: released at 0.1 rad, the period against 2 pi sqrt(L/g) (1 + theta^2/16);
 - slack, then taut (the tendon; a chain of rigid links cannot be put down slack without folding it link by link):
@@ -13,7 +13,7 @@ measurements, printed and drawn (docs/img/cup_string.png):
 The tendon is what world/cup_scene.py builds (cup_scene.string_solref); the chain is N capsules on ball joints
 carrying 5 % of the ball's mass, the last one holding the ball.
 
-    python scripts/make_cup_string_figure.py [--out docs/img/cup_string.png] [--links 10]
+    python scripts/make_cup_string_figure.py [--out out/cup_string.png] [--links 10]
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ def step_cost(model: mujoco.MjModel, steps: int = 20000) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("docs/img/cup_string.png"))
+    parser.add_argument("--out", type=Path, default=Path("out/cup_string.png"))
     parser.add_argument("--links", type=int, default=10)
     args = parser.parse_args()
     cfg = Config()
