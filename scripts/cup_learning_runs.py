@@ -3,7 +3,7 @@
 Runs `--runs` learning runs (seeds S, S + 1, ...) of `--rollouts` rollouts each, as `wam-tt learn --task cup`
 does, in `--out`/run_<seed> (a run already finished there is read, not run again), on `--workers` processes.
 Prints the median rollout of the first success and of regular success (a run that never got there counts as
-never: the median is then over the runs that did, and says how many), the final success rates (each run's final
+later than any that did), the final success rates (each run's final
 policy over its own held-out trials) and writes `--out`/learning_runs.png: the median and the 25-75 % spread of
 the runs' return (the mean of the last 10 rollouts) over rollouts.
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -34,10 +35,11 @@ def one_run(out: Path, seed: int, rollouts: int) -> dict:
 
 
 def median_of(values: list[int | None]) -> str:
+    """The median rollout over all runs, a run that never got there counting as later than any that did."""
     reached = [v for v in values if v is not None]
-    if not reached:
-        return f"never (0 of {len(values)} runs)"
-    return f"{np.median(reached):.0f} ({len(reached)} of {len(values)} runs got there)"
+    median = float(np.median([np.inf if v is None else v for v in values]))
+    text = "never" if math.isinf(median) else f"{median:.0f}"
+    return f"{text} ({len(reached)} of {len(values)} runs got there)"
 
 
 def main() -> None:
