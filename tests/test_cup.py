@@ -91,6 +91,24 @@ def test_the_judge_calls_a_ball_resting_in_the_cup_caught_and_one_beside_it_not(
         assert judge.caught() is caught
 
 
+def test_the_cup_brain_is_blind_to_the_string_the_ball_and_the_worlds_draws():
+    """The brain's torques from the same encoder readings, with every key of the world's side of the toy moved."""
+    base = config_mod.load()
+    world_side = ["cup.string_length=0.36", "cup.string_length_error=0.004", "cup.sway=0.02", "cup.ball_mass=0.03",
+                  "cup.ball_radius=0.02", "cup.cor=0.6", "cup.friction=0.5", "cup.reward_alpha=50.0"]
+    policy = cup.configured_policy(base)
+    brains = [cup.make_brain(cfg, policy) for cfg in (base, config_mod.load(overrides=world_side))]
+    rng = np.random.default_rng(0)
+    rest = np.array(base.cup.rest_posture)
+    for k in range(200):
+        t = k / base.robot.control_rate
+        q, qd = rest + 0.01 * rng.standard_normal(7), 0.1 * rng.standard_normal(7)
+        np.testing.assert_array_equal(brains[0].tick(t, q, qd), brains[1].tick(t, q, qd))
+    # ... and a key the brain does hold (the cup's mass, in its arm model) changes them
+    heavier = cup.make_brain(config_mod.load(overrides=["cup.mass=0.2"]), policy)
+    assert not np.array_equal(heavier.tick(0.0, rest, np.zeros(7)), brains[0].tick(0.0, rest, np.zeros(7)))
+
+
 @pytest.mark.parametrize("profile", ["ideal", "realistic"])
 def test_the_imitated_demonstration_alone_misses(profile):
     cfg = config_mod.load(overrides=[f'realism.profile="{profile}"'])
