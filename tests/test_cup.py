@@ -113,6 +113,7 @@ def test_the_cup_brain_is_blind_to_the_string_the_ball_and_the_worlds_draws():
 def test_the_imitated_demonstration_alone_misses(profile):
     cfg = config_mod.load(overrides=[f'realism.profile="{profile}"'])
     results = [cup.run_trial(cfg, seed)[0] for seed in range(3)]
+    assert all(r.outcome in cup.OUTCOMES for r in results)
     assert all(r.outcome == "missed" for r in results)
     assert all(r.extra["min_ball_cup_distance_m"] > cfg.cup.inner_radius for r in results)
 
