@@ -90,6 +90,10 @@ def _yes_no(value: bool | None) -> str:
 
 def trial_summary(data: dict) -> list[str]:
     """A trial record (`trial --json`) as lines for a reader: units, and the precision the figures carry."""
+    if data["scenario"] == "cup":
+        from wam_tt.tasks.cup import trial_summary as cup_summary
+
+        return cup_summary(data)
     landing = data.get("landing_xy")
     off = (f" ({100 * math.dist(landing, data['target_xy']):.1f} cm from the target)"
            if landing is not None else "")
@@ -122,7 +126,7 @@ def trial_summary(data: dict) -> list[str]:
 
 @app.command()
 def trial(
-    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay | paddle")] = "launcher",
+    scenario: Annotated[str, typer.Option(help="launcher | hanging | replay | paddle | cup")] = "launcher",
     seed: Annotated[int, typer.Option(min=0, help="Trial seed: the trial is a pure function of config and seed.")] = 0,
     config: ConfigOpt = None,
     set_: SetOpt = None,
@@ -193,7 +197,8 @@ def trial(
 def scene(
     out: Annotated[Path, typer.Option("--out", help="Where to write the standalone MJCF file.")],
     scenario: Annotated[str, typer.Option(
-        help="launcher | hanging | replay | paddle (hanging and paddle add their strings)")] = "launcher",
+        help="launcher | hanging | replay | paddle | cup (hanging and paddle add their strings, cup the toy)")
+    ] = "launcher",
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -201,14 +206,12 @@ def scene(
     from wam_tt import episode
     from wam_tt.config import ConfigError
     from wam_tt.fileio import atomic_write
-    from wam_tt.tasks import paddle
-    from wam_tt.world import scene as scene_mod
 
     try:
         cfg = episode.scenario_config(_load_config(config, set_), scenario)
     except ConfigError as exc:
         fail(str(exc))
-    xml = (paddle.scene_of(cfg) if scenario == paddle.SCENARIO else scene_mod.build(cfg)).to_xml()
+    xml = episode.scenario_scene(cfg, scenario).to_xml()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(out, xml)

@@ -43,7 +43,7 @@ from wam_tt.world.launcher import (
 from wam_tt.world.occlusion import Occluders
 from wam_tt.world.sim import SimulationError, World
 
-SCENARIOS = ("launcher", "hanging", "replay", "paddle")
+SCENARIOS = ("launcher", "hanging", "replay", "paddle", "cup")  # paddle, cup: wam_tt/tasks/
 DEFAULT_BALL_STATES = DATA_DIR / "real_serves.json"
 
 #: a process runs its numerical kernels compiled (wam_tt.compiled) from its this-many-th trial on: loading them
@@ -122,6 +122,19 @@ def scenario_config(cfg: Config, scenario: str) -> Config:
 
 # a Config is frozen and hashable: trials of one configuration share one compiled scene and demonstration
 scene_for = functools.lru_cache(maxsize=4)(scene_mod.build)
+
+
+def scenario_scene(cfg: Config, scenario: str) -> scene_mod.Scene:
+    """The compiled scene a scenario's trials run in (Ball-in-a-Cup and Ball-Paddling have their own)."""
+    if scenario == "cup":
+        from wam_tt.tasks import cup
+
+        return cup.scene_for(cfg)
+    if scenario == "paddle":
+        from wam_tt.tasks import paddle
+
+        return paddle.scene_of(cfg)
+    return scene_for(cfg)
 
 
 @functools.lru_cache(maxsize=4)
@@ -243,6 +256,10 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     """One seeded trial. The strike primitive is `primitive` if given, else the file `strategy.primitive` if
     set, else the one imitated from the demonstration; the gating of a strike library likewise `gating`, the
     file `strategy.gating`, or the initial gating."""
+    if scenario == "cup":
+        from wam_tt.tasks import cup
+
+        return cup.run_trial(cfg, seed, keep_episode)
     wall0 = time.perf_counter()
     global _trials_started  # per process: how many trials it has started (COMPILE_FROM_TRIAL)
     _trials_started += 1

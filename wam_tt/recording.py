@@ -202,10 +202,9 @@ class _StaticScene:
 def _static_scene(cfg: Config, scenario: str) -> _StaticScene:
     import rerun as rr
 
-    from wam_tt.tasks import paddle
 
     # the episode's own scene (hanging adds the string): the trial's cached compile, not a second one
-    scene = paddle.scene_of(cfg) if scenario == paddle.SCENARIO else episode_mod.scene_for(cfg)
+    scene = episode_mod.scenario_scene(cfg, scenario)
     model = scene.model
     robot_root = model.body_rootid[model.jnt_bodyid[scene.arm_joint_ids[0]]]
     ball_root = model.body_rootid[scene.ball_body]
