@@ -1,10 +1,11 @@
-"""Where the imitation-only primitive fails: ball distributions, and what their lost balls have in common.
+"""Where the robot fails: ball distributions, and what their lost balls have in common.
 
     python scripts/survey_distributions.py [--trials 200] [--workers 2] [--only NAME ...] [--json]
 
 For each named distribution (below: launcher boxes, the default first; the fast topspin balls of
-configs/fast_topspin.toml; the real serves on both tables) it runs N seeded trials of the imitation-only
-primitive, as `wam-tt eval` does, and sorts every trial into one class:
+configs/fast_topspin.toml; the real serves on both tables; the real-play rally balls) it runs N seeded trials of the
+robot of default.toml (or of `--config FILE`, a robot setup under every distribution), as `wam-tt eval` does, and
+sorts every trial into one class:
 
 - returned;
 - let: the incoming ball touched the net first (`net_before_hit`);
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 from typing import NamedTuple
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -60,9 +62,11 @@ DISTRIBUTIONS: dict[str, Distribution] = {
                           ["launcher.velocity_min=[-0.3,-4.2,3.0]", "launcher.velocity_max=[0.3,-3.8,3.4]"]),
     "fast-topspin": Distribution("13.0-13.5 m/s, topspin 90-110: configs/fast_topspin.toml", [],
                                  "fast_topspin.toml"),
-    "serves": Distribution("the real serves, configs/serves.toml (table e_n 0.97)", [], "serves.toml", "replay"),
-    "serves-ittf": Distribution("the real serves on the ITTF table (e_n 0.88)", ["table.cor=0.88"], "serves.toml",
+    "serves": Distribution("the real serves on their table, configs/real_table.toml (e_n 0.955-0.985)", [],
+                           "real_table.toml", "replay"),
+    "serves-ittf": Distribution("the real serves on the ITTF table of default.toml (e_n 0.875-0.913)", [], None,
                                 "replay"),
+    "real-balls": Distribution("rally balls like real play, configs/real_balls.toml", [], "real_balls.toml"),
 }
 
 CLASSES = ("returned", "let", "long", "no plan", "bad prediction", "execution")
@@ -83,9 +87,10 @@ def classify(record: dict) -> str:
     return "execution"
 
 
-def survey(name: str, trials: int, workers: int) -> dict:
+def survey(name: str, trials: int, workers: int, robot: Path | None = None) -> dict:
     d = DISTRIBUTIONS[name]
-    spec = evaluation.make_spec(d.scenario, trials, 0, config_file=CONFIGS / d.config_file if d.config_file else None,
+    files = [f for f in (robot, CONFIGS / d.config_file if d.config_file else None) if f is not None]
+    spec = evaluation.make_spec(d.scenario, trials, 0, config_file=files or None,
                                 overrides=d.overrides)
     records = [r for batch in evaluation.LocalBackend(workers, inline=False).run(spec, spec.items(range(trials)))
                for r in batch]
@@ -103,6 +108,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--only", nargs="+", choices=list(DISTRIBUTIONS), help="survey only these")
     parser.add_argument("--json", action="store_true", help="one JSON line per distribution")
+    parser.add_argument("--config", type=Path, default=None,
+                        help="a robot setup to survey instead of default.toml's (e.g. configs/mpi_plane.toml)")
     args = parser.parse_args()
     if args.trials < 1:
         parser.error(f"--trials must be at least 1, got {args.trials}")
@@ -110,7 +117,7 @@ def main() -> None:
         print(f"{'distribution':12s} {'returned':>9s} {'playable':>9s} {'of those':>9s}  "
               + "  ".join(f"{c:>14s}" for c in CLASSES[1:]))
     for name in args.only or DISTRIBUTIONS:
-        row = survey(name, args.trials, args.workers)
+        row = survey(name, args.trials, args.workers, args.config)
         if args.json:
             print(json.dumps(row))
             continue
