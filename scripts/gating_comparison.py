@@ -20,8 +20,8 @@ from pathlib import Path
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from wam_tt import evaluation  # noqa: E402
-from wam_tt.fileio import atomic_write  # noqa: E402
+from wam_tt import evaluation
+from wam_tt.fileio import atomic_write
 
 
 def _paired(learned: list[dict], other: list[dict]) -> tuple[int, int]:

@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _table_views import table_views
 from make_demonstration import make
 
 from wam_tt.config import Config, load
@@ -70,18 +71,7 @@ def demonstrate(cfg: Config, strike: StrikeSpec) -> Demonstration:
 
 
 def plot(demos: dict[str, Demonstration], cfg: Config, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (top, side) = plt.subplots(1, 2, figsize=(11, 4.5))
-    t = cfg.table
-    top.add_patch(plt.Rectangle((-t.width / 2, -t.length / 2), t.width, t.length / 2, color="#2a6f4e", alpha=0.3))
-    side.add_patch(plt.Rectangle((-t.length / 2, 0), t.length / 2, t.height, color="#2a6f4e", alpha=0.3))
-    mx, my, mz = cfg.robot.mount_pos
-    top.plot(mx, my, "ks", label="arm mount")
-    side.plot(my, mz, "ks")
+    fig, top, side = table_views(cfg, (11, 4.5))
     for name, d in demos.items():
         p, v = d.hit_racket_pos, d.hit_racket_vel
         top.plot(p[0], p[1], "o")
@@ -95,7 +85,7 @@ def plot(demos: dict[str, Demonstration], cfg: Config, path: Path) -> None:
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.clf()
 
 
 def main() -> None:

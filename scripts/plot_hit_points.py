@@ -12,11 +12,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from wam_tt import evaluation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _table_views import table_views
 
 
 def main() -> None:
@@ -35,18 +39,9 @@ def main() -> None:
     if not struck:
         parser.exit(2, f"plot_hit_points.py: no trial of '{args.run}' records a stroke with its hitting point\n")
 
-    import matplotlib
+    fig, top, side = table_views(cfg, (12, 5))
+    from matplotlib import pyplot as plt
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
-    t = cfg.table
-    top.add_patch(plt.Rectangle((-t.width / 2, -t.length / 2), t.width, t.length / 2, color="#2a6f4e", alpha=0.25))
-    side.add_patch(plt.Rectangle((-t.length / 2, 0), t.length / 2, t.height, color="#2a6f4e", alpha=0.25))
-    mx, my, mz = cfg.robot.mount_pos
-    top.plot(mx, my, "ks", label="arm mount")
-    side.plot(my, mz, "ks")
     colours = plt.get_cmap("tab10")
     print(f"{'strike':10s} {'trials':>7s} {'returned':>9s}")
     for k, name in enumerate(names):
