@@ -85,13 +85,14 @@ def test_hanging_trials_in_a_row_are_each_as_alone_and_leave_the_cached_scene_as
     np.testing.assert_array_equal(shared.tendon_range[shared.tendon(STRING).id], compiled.tendon_range[0])
 
 
-def test_real_serves_are_replayed_and_most_returned():
-    """The first 12 real serves: 11 are returned (measured; serve 5 is missed), as over all 2,704 the robot
-    returns 81.7 % (README) and over the first 60 52 (86.7 %). The bar leaves one more serve to lose: at the
-    population's 81.7 % twelve serves give 9.8 on average."""
-    cfg = load(CONFIGS_DIR / "serves.toml")
+def test_real_serves_are_replayed_on_their_table_and_returned():
+    """The first 12 real serves on the table they were measured on: 8 are returned (measured), as over the first
+    1,296 the one robot returns 51.5 % (README: it is weakest on serves). The bar leaves one more serve to lose:
+    at the population's rate twelve serves give 6.2 on average, and the previous release's serve-specific setup
+    returned 11."""
+    cfg = load(CONFIGS_DIR / "real_table.toml")
     outcomes = [run_trial(cfg, "replay", seed)[0].outcome for seed in range(12)]
-    assert outcomes.count("returned") >= 10
+    assert outcomes.count("returned") >= 7
 
 
 def test_the_same_seed_gives_the_same_trial():

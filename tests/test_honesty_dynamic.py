@@ -88,6 +88,9 @@ NOT_SCRAMBLED = {
 # the cup's size, mass, mounting and start posture)
 NOT_SCRAMBLED |= {f"cup.{f.name}": "the cup scenario's section; the table-tennis brain never reads it"
                   for f in dataclasses.fields(config_mod.CupConfig)}
+# the Ball-Paddling scenario's likewise (tasks/paddling.py plays its rhythm open-loop)
+NOT_SCRAMBLED |= {f"paddle.{f.name}": "the paddle scenario's section; the table-tennis brain never reads it"
+                  for f in dataclasses.fields(config_mod.PaddleConfig)}
 
 
 def _belief_keys() -> set[str]:

@@ -330,6 +330,9 @@ class CupConfig:
         (0.914, -0.813, -1.044, 1.369, 0.94, -1.271, -0.545),
         doc="joint posture the motion starts and ends in [rad]: the cup upright 0.52 m in front of the base, "
             "the wrist well away from its singularity (J6 = 0)")
+    mount_pos: tuple[float, float, float] = _spec(
+        (0.0, -2.52, 1.67), doc="where the arm hangs for this task [m] (robot.mount_pos is the table-tennis "
+                                "robot's, at the table): the swing needs room, so 1.15 m behind the table's end")
     duration: float = _spec(3.0, lo=0.5, hi=20.0, doc="simulated time of a cup trial [s]")
     reward_alpha: float = _spec(1000.0, lo=0.0, lo_open=True,
                                 doc="reward exp(-alpha d^2) of the horizontal ball-cup distance d [m] when the "

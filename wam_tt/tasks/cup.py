@@ -21,6 +21,7 @@ the installation's (world.arm_truth: friction, inertials, encoders, delay, motor
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -49,7 +50,18 @@ OUTCOMES = ("caught", "missed", "sim_error")
 REST_SPEED = 0.2
 _SWAY_STREAM = 0xC0
 
-scene_for = functools.lru_cache(maxsize=4)(cup_scene.build)
+_scene_for = functools.lru_cache(maxsize=4)(cup_scene.build)
+
+
+def task_config(cfg: Config) -> Config:
+    """The configuration of a cup trial: the arm hung where the task has room (`cup.mount_pos`), at rest in the
+    task's start posture (where its installation's identification run starts too)."""
+    return cfg.replace(robot=dataclasses.replace(cfg.robot, mount_pos=cfg.cup.mount_pos,
+                                                 rest_posture=cfg.cup.rest_posture))
+
+
+def scene_for(cfg: Config):
+    return _scene_for(task_config(cfg))
 
 
 def _package_path(path: str) -> Path:
@@ -160,7 +172,8 @@ def run_trial(cfg: Config, seed: int, keep_episode: bool = False, policy: CupPol
               theta: np.ndarray | None = None) -> tuple[TrialResult, Episode | None]:
     """One seeded cup trial of `policy` (the configured one if None) with the weights `theta` (its own if None)."""
     wall0 = time.perf_counter()
-    scene = scene_for(cfg)
+    cfg = task_config(cfg)
+    scene = _scene_for(cfg)
     toy = draw_toy(cfg, seed)
     world = World(cfg, scene, truth=Truth(arm=arm_truth.draw(cfg, seed)))
     cup_scene.set_string(world.model, toy.string_length)
