@@ -160,42 +160,33 @@ def strike_library(cfg: Config, learned: bool = False) -> list[demonstration.Dem
     return [load_demonstration(p, cfg.robot.model, "strategy.library") for p in s.library]
 
 
-def configured_gating(path: str) -> Gating | None:
-    """The gating file of `strategy.gating` (None when unset), read again when it has changed: `wam-tt learn
-    --gating` rewrites its gating.npz after every iteration."""
-    if not path:
-        return None
+def _file_stamp(path: str) -> int | None:
+    """The file's modification time: a learned file is read again when `wam-tt learn` has rewritten it (after
+    every iteration); None for a missing one (its loader says so)."""
     try:
-        stamp = os.stat(path).st_mtime_ns
+        return os.stat(path).st_mtime_ns
     except OSError:
-        stamp = None
-    return _load_configured_gating(path, stamp)
+        return None
 
 
-@functools.lru_cache(maxsize=4)
-def _load_configured_gating(path: str, stamp: int | None) -> Gating:
+@functools.lru_cache(maxsize=8)
+def _load_learned(kind: str, path: str, stamp: int | None):
+    loader, error = {"gating": (load_gating, GatingError), "primitive": (load_primitive, PrimitiveError)}[kind]
     try:
-        return load_gating(path)
-    except GatingError as exc:
-        raise ConfigError(f"strategy.gating: {exc}") from None
+        return loader(path)
+    except error as exc:
+        raise ConfigError(f"strategy.{kind}: {exc}") from None
+
+
+def configured_gating(path: str) -> Gating | None:
+    """The gating file of `strategy.gating` (None when unset), read again when it has changed."""
+    return _load_learned("gating", path, _file_stamp(path)) if path else None
 
 
 def configured_primitive(path: str) -> StrikePrimitive:
     """The primitive file of `strategy.primitive` (absolute, or relative to the working directory), read again
-    when it has changed: `wam-tt learn` rewrites its primitive.npz after every iteration."""
-    try:
-        stamp = os.stat(path).st_mtime_ns
-    except OSError:
-        stamp = None   # missing: load_primitive says so
-    return _load_configured_primitive(path, stamp)
-
-
-@functools.lru_cache(maxsize=4)
-def _load_configured_primitive(path: str, stamp: int | None) -> StrikePrimitive:
-    try:
-        return load_primitive(path)
-    except PrimitiveError as exc:
-        raise ConfigError(f"strategy.primitive: {exc}") from None
+    when it has changed."""
+    return _load_learned("primitive", path, _file_stamp(path))
 
 
 def strike_shape(cfg: Config) -> tuple[int, int]:
