@@ -20,13 +20,8 @@ from pathlib import Path
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from wam_tt import evaluation
+from wam_tt import evaluation, learning
 from wam_tt.fileio import atomic_write
-
-
-def _paired(learned: list[dict], other: list[dict]) -> tuple[int, int]:
-    return (sum(a["returned"] and not b["returned"] for a, b in zip(learned, other, strict=True)),
-            sum(b["returned"] and not a["returned"] for a, b in zip(learned, other, strict=True)))
 
 
 def compare(run: Path, workers: int) -> dict:
@@ -48,8 +43,8 @@ def compare(run: Path, workers: int) -> dict:
     out = {"run": str(run), "heldout": len(seeds), "return_rate": rate, "best_single": best,
            "learned_over_best_single_points": 100 * (rate["after"] - rate[best]),
            "learned_over_nearest_points": 100 * (rate["after"] - rate["nearest"]),
-           "paired_vs_best_single": _paired(by["after"], singles[best]),
-           "paired_vs_nearest": _paired(by["after"], by["nearest"])}
+           "paired_vs_best_single": learning.paired(singles[best], by["after"]),
+           "paired_vs_nearest": learning.paired(by["nearest"], by["after"])}
     atomic_write(run / "comparison.json", json.dumps(out, indent=2) + "\n")
     return out
 

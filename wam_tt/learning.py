@@ -409,6 +409,12 @@ def _heldout_check(spec: LearnSpec, out: Path, params: Parameters, theta: np.nda
     return summary
 
 
+def paired(first: list[dict], second: list[dict]) -> tuple[int, int]:
+    """(returned only by the second, only by the first) of the same trials played two ways."""
+    return (sum(b["returned"] and not a["returned"] for a, b in zip(first, second, strict=True)),
+            sum(a["returned"] and not b["returned"] for a, b in zip(first, second, strict=True)))
+
+
 def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict]]) -> dict:
     def rates(records: list[dict]) -> dict:
         s = evaluation.summarize(records)
@@ -419,11 +425,6 @@ def _summary(spec: LearnSpec, rollouts: list[dict], heldout: dict[str, list[dict
                 "return_rate_of_playable": s["return_rate_of_playable"]}
 
     before, after = rates(heldout["before"]), rates(heldout["after"])
-
-    def paired(first: list[dict], second: list[dict]) -> tuple[int, int]:
-        """(returned only by the second, only by the first) of the same trials."""
-        return (sum(b["returned"] and not a["returned"] for a, b in zip(first, second, strict=True)),
-                sum(a["returned"] and not b["returned"] for a, b in zip(first, second, strict=True)))
 
     gained, lost = paired(heldout["before"], heldout["after"])
     extra = {}

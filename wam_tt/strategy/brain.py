@@ -81,11 +81,11 @@ class Brain:
         self.hitting = HittingParams.from_config(s)
         demos = [demos] if isinstance(demos, Demonstration) else list(demos)
         n_weights = SupervisorParams.n_weights
+        if strike_weights is not None:
+            # a learned shape (wam-tt learn) in place of the imitated one: it must fit before it replaces it
+            StrikePrimitive(strike_weights).check_shape(self.rest.size, n_weights)
         self.strikes = [Strike.imitate(f"strike {i}", d, n_weights, strike_weights if i == 0 else None)
                         for i, d in enumerate(demos)]
-        if strike_weights is not None:
-            # a learned shape (wam-tt learn) in place of the imitated one
-            StrikePrimitive(strike_weights).check_shape(self.rest.size, n_weights)
         self.selector = StrikeSelector(self.strikes, s.selection, gating)
         # one planner per strike: its IK prefers the strike's own demonstrated hitting posture and velocity
         self.planners = [HittingPlanner(self.hitting, self.ball_model,
@@ -225,6 +225,10 @@ class Brain:
             self.belief.racket.radius
         return not over or ball[2] - table.height >= self.belief.strategy.min_hit_height
 
+    def _planner_for(self, weights: np.ndarray | None) -> HittingPlanner:
+        """The planner of the strike with the largest share (the first for a library of one)."""
+        return self.planner if weights is None else self.planners[int(np.argmax(weights))]
+
     def _may_rechoose(self) -> bool:
         return self.belief.strategy.hitting == "chosen" and self.supervisor.stage in ("await", "swing_back")
 
@@ -250,8 +254,7 @@ class Brain:
         if best is not None:
             self._plane_y = best_y
             # the planners' warm starts must come from the chosen point, not from the last candidate tried
-            planner = self.planners[int(np.argmax(best.weights))] if best.weights is not None else self.planner
-            planner.remember(best)
+            self._planner_for(best.weights).remember(best)
         return best
 
     def _plan_on(self, plane_y: float, t: float, q: np.ndarray) -> tuple[HittingPlan | None, bool]:
@@ -283,17 +286,17 @@ class Brain:
         if self.plan is not None and spread > max(self.belief.strategy.max_prediction_std, self._plan_spread):
             return None, False
         weights = self.selector.weights(pred.position, pred.velocity, after_bounce)
-        planner = self.planners[int(np.argmax(weights))] if weights is not None else self.planner
-        plan = planner.plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
+        plan = self._planner_for(weights).plan(t, pred.time, pred.position, pred.velocity, self.tracker.filter.spin, q)
         if plan is not None:
             plan.weights, plan.after_bounce, plan.spread = weights, after_bounce, spread
             if not self.supervisor.can_strike(plan):
                 plan = None
         if plan is not None and chosen:
-            if self.hit_cost.feasible(plan, t, q):
-                plan.cost = self.hit_cost(plan, t, q)
-            else:
+            cost = self.hit_cost(plan, t, q)
+            if cost is None:
                 plan = None
+            else:
+                plan.cost = cost
         if plan is not None:
             self._plan_spread = spread
         return plan, plan is None

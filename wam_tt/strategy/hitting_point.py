@@ -11,7 +11,7 @@ weighted by a `strategy.cost_*` key and each about 1 where the arm is at its lim
 - speed: the fastest joint hitting velocity over its limit (`strategy.max_joint_speed`);
 - accel: the swing back's peak acceleration and speed, a quintic from the current posture to the strike's start
   in the time left, over the MPI limits of 200 rad/s² and 10 rad/s (the larger); a swing back past either
-  limit makes the point infeasible (`HitCost.feasible`);
+  limit makes the point infeasible (its cost None);
 - torque: the inverse-dynamics torque at the hit, with the demonstrated acceleration there, over the motors'
   limits;
 - racket: the racket speed over `strategy.max_racket_speed`;
@@ -52,6 +52,10 @@ class HitCost:
         self.s = strategy
         self.robot = robot
         self.supervisor = supervisor
+        self.weights = {"time": strategy.cost_time, "range": strategy.cost_range, "speed": strategy.cost_speed,
+                        "accel": strategy.cost_accel, "torque": strategy.cost_torque,
+                        "racket": strategy.cost_racket, "bounce": strategy.cost_bounce,
+                        "fallback": strategy.cost_fallback}
 
     def candidates(self) -> np.ndarray:
         """The planes y = const the chosen hitting point is looked for on, from the net side to the robot's:
@@ -60,15 +64,18 @@ class HitCost:
         n = int(np.floor((far - near) / self.s.hitting_step + 1e-9)) + 1
         return far - self.s.hitting_step * np.arange(n)
 
-    def terms(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> dict[str, float]:
+    def terms(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> dict[str, float] | None:
+        """The cost's terms, or None where getting to the strike breaks the MPI limits (10 rad/s, 200 rad/s²)."""
         s, sup = self.s, self.supervisor
+        start, _ = sup.offset_start(plan, clip=False)
+        swing_speed, accel = self.swing(plan, t, q_now, start)
+        if swing_speed > SPEED_LIMIT or accel > ACCEL_LIMIT:
+            return None
         time_left = plan.time - t
         nominal = s.strike_time + s.swing_back_time
-        start, _ = sup.offset_start(plan, clip=False)
         lo, hi = sup.q_min, sup.q_max
         margin = min(float(np.min(np.minimum(plan.q - lo, hi - plan.q))),
                      float(np.min(np.minimum(start - lo, hi - start))))
-        swing_speed, accel = self.swing(plan, t, q_now, start)
         mix = sup.mix_of(plan)
         qdd_hit = sum(share * sup.strikes[i].demo.qdd[sup.strikes[i].demo.hit_index] for i, share in mix)
         torque = self.robot.inverse_dynamics(plan.q, plan.qd, qdd_hit)
@@ -81,14 +88,11 @@ class HitCost:
                 "bounce": max(0.0, 1.0 - (plan.after_bounce or 0.0) / s.correction_time),
                 "fallback": 1.0 if plan.fallback else 0.0}
 
-    def swing(self, plan: HittingPlan, t: float, q_now: np.ndarray, start: np.ndarray | None = None
-              ) -> tuple[float, float]:
-        """Peak joint speed and acceleration of getting from the current posture to the strike's start: a
+    def swing(self, plan: HittingPlan, t: float, q_now: np.ndarray, start: np.ndarray) -> tuple[float, float]:
+        """Peak joint speed and acceleration of getting from the current posture to the strike's `start`: a
         quintic swing back over the time the strike leaves, or, with less than the shortest swing back, the
         offset the strike itself must take up on its way (the supervisor then strikes at once)."""
         s = self.s
-        if start is None:
-            start, _ = self.supervisor.offset_start(plan, clip=False)
         distance = float(np.max(np.abs(start - q_now)))
         time_left = plan.time - t
         swing_time = time_left - s.strike_time
@@ -96,17 +100,10 @@ class HitCost:
             swing_time = time_left
         return QUINTIC_SPEED * distance / swing_time, QUINTIC_PEAK * distance / swing_time**2
 
-    def feasible(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> bool:
-        """Whether getting to the strike stays within the MPI limits (10 rad/s, 200 rad/s²)."""
-        speed, accel = self.swing(plan, t, q_now)
-        return speed <= SPEED_LIMIT and accel <= ACCEL_LIMIT
-
-    def __call__(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> float:
-        s = self.s
-        weights = {"time": s.cost_time, "range": s.cost_range, "speed": s.cost_speed, "accel": s.cost_accel,
-                   "torque": s.cost_torque, "racket": s.cost_racket, "bounce": s.cost_bounce,
-                   "fallback": s.cost_fallback}
-        return float(sum(weights[k] * v for k, v in self.terms(plan, t, q_now).items()))
+    def __call__(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> float | None:
+        """The plan's hitting cost; None for an infeasible one (`terms`)."""
+        terms = self.terms(plan, t, q_now)
+        return None if terms is None else float(sum(self.weights[k] * v for k, v in terms.items()))
 
 
 def time_after_bounce(ball_pos, ball_vel, bounce_y: float | None) -> float:
