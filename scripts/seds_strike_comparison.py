@@ -2,7 +2,8 @@
 perturbations of the arm (a torque pulse on the shoulder, a 50 ms actuation stall).
 
     python scripts/seds_strike_comparison.py [--balls 100] [--serves 100] [--workers 2] [--json]
-                                             [--out RECORDS.jsonl] [--summarize RECORDS.jsonl]
+                                             [--generators dmp,seds] [--out RECORDS.jsonl]
+                                             [--summarize RECORDS.jsonl]
                                              [--figure docs/img/seds_strike_stall.png] [--figure-seed 1]
 
 Every cell plays the same trials: launcher balls (the default configuration, seeds 0..balls-1) and real serves
@@ -62,14 +63,15 @@ def _trial(task: tuple[str, str, str, int]) -> dict:
     return {"distribution": distribution, "generator": generator, "perturbation": perturbation, **record}
 
 
-def run(balls: int, serves: int, workers: int, out: Path | None) -> list[dict]:
-    """Every cell's trials, seed by seed across the cells (so that a run cut short leaves matched cells), each
-    record appended to `out` as it comes."""
+def run(balls: int, serves: int, workers: int, out: Path | None, generators: tuple[str, ...] = GENERATORS
+        ) -> list[dict]:
+    """Every cell's trials of these generators, seed by seed across the cells (so that a run cut short leaves
+    matched cells), each record appended to `out` as it comes."""
     from rich.progress import Progress
 
     tasks = [(d, g, p, seed) for seed in range(max(balls, serves)) for d, n in (("launcher", balls),
                                                                                ("serves", serves))
-             if seed < n for g in GENERATORS for p in PERTURBATIONS]
+             if seed < n for g in generators for p in PERTURBATIONS]
     if out is not None and out.is_file():   # a run cut short goes on where it stopped
         done = {(r["distribution"], r["generator"], r["perturbation"], r["seed"]) for r in _read(out)}
         tasks = [task for task in tasks if task not in done]
@@ -180,6 +182,9 @@ def main() -> None:
     parser.add_argument("--balls", type=int, default=100, help="launcher balls (seeds 0..N-1)")
     parser.add_argument("--serves", type=int, default=100, help="real serves on the real table (seeds 0..N-1)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--generators", default=",".join(GENERATORS),
+                        help="play only these generators' cells (comma-separated; the others' records can come "
+                             "from another run into the same --out)")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--figure", type=Path, default=None)
     parser.add_argument("--figure-seed", type=int, default=1)
@@ -190,6 +195,10 @@ def main() -> None:
     for name in ("balls", "serves"):
         if getattr(args, name) < 0:
             parser.exit(2, f"seds_strike_comparison.py: --{name} must be >= 0, got {getattr(args, name)}\n")
+    generators = tuple(g for g in args.generators.split(",") if g)
+    if not generators or any(g not in GENERATORS for g in generators):
+        parser.exit(2, f"seds_strike_comparison.py: --generators must name {' or '.join(GENERATORS)}, "
+                       f"got '{args.generators}'\n")
     if args.workers < 1:
         parser.exit(2, f"seds_strike_comparison.py: --workers must be >= 1, got {args.workers}\n")
     if args.summarize is not None:
@@ -197,7 +206,7 @@ def main() -> None:
             parser.exit(2, f"seds_strike_comparison.py: --summarize: '{args.summarize}' does not exist\n")
         records = _read(args.summarize)
     else:
-        records = run(args.balls, args.serves, args.workers, args.out) if args.balls + args.serves else []
+        records = run(args.balls, args.serves, args.workers, args.out, generators) if args.balls + args.serves else []
         if args.out is not None:   # the table of every trial in the file, those of an earlier run included
             records = _read(args.out)
     table = summarize(records)

@@ -65,11 +65,20 @@ FUNNEL_RATE = 2.0
 FUNNEL_BACKWARD = 2.0
 #: within this share of the extent of the target the field runs at the hitting speed (the lock radius)
 LOCK_SHARE = 0.2
+#: and at most this far [rad]: the pull toward the arm lets go from twice it, and on the library's longest
+#: approaches (1.25 rad across) twice a fifth of the extent is 0.5 rad, the last 0.17 s of a serve: stalled
+#: there, the arm fell 0.1 rad behind a reference that no longer waited for it
+MAX_LOCK_RADIUS = 0.1
 #: at most this many Euler sub-steps per control step (taken only near the target)
 MAX_SUBSTEPS = 8
 #: the timing law asks for at most this multiple of the hitting speed along the path (a late stroke that asks for
 #: more loses the arm: it lagged the reference by 0.2-0.3 rad at 10-15 rad/s)
 MAX_SPEED_RATIO = 1.5
+#: the shortest stroke after a swing back [s]: a demonstrated approach (0.66 rad for the forehand) from rest at a
+#: uniform acceleration to a hitting speed of 4.5 rad/s takes 0.3 s
+MIN_STROKE_TIME = 0.3
+#: time constant with which a re-measured path length takes over from the progress counted [s]
+PATH_BLEND = 0.03
 #: the path rollout's step along the streamline [rad]
 PATH_STEP = 0.01
 #: the path left is measured again when the goal has moved this far since it was last measured [rad]
@@ -203,10 +212,23 @@ class SedsLibrary:
         #: the demonstrated start of each approach and its velocity, relative to the hitting posture and speed
         self.starts = [q[0] - q[-1] for q, _ in approaches]
         self.start_speeds = [float(np.linalg.norm(qd[0]) / np.linalg.norm(qd[-1])) for _, qd in approaches]
+        self.path_lengths = [float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()) for q, _ in approaches]
         #: within LOCK_SHARE of each approach's extent of the target the field runs at the hitting speed; within
         #: FUNNEL_SHARE it is turned onto the plan's hitting direction
-        self.lock_radii = [LOCK_SHARE * _extent(q) for q, _ in approaches]
+        self.lock_radii = [min(LOCK_SHARE * _extent(q), MAX_LOCK_RADIUS) for q, _ in approaches]
         self.turn_radii = [FUNNEL_SHARE * _extent(q) for q, _ in approaches]
+
+    def lead(self, mix: list[tuple[int, float]], goal_velocity: np.ndarray, strike_time: float) -> float:
+        """How long before the hit the stroke begins: the time its demonstrated approach (its path length L,
+        mixed) needs under the timing law from its demonstrated start speed σ v to the planned hitting speed v,
+        3 L / ((1 + 2 σ) v) (it sets off with no acceleration: `SedsStrike._asked_speed`), within [MIN_STROKE_TIME, strike_time]. The swing back takes the
+        time before it, so that the stroke starts from its approach's demonstrated start: from the rest posture
+        the field's path is not the demonstrated one (on launcher balls it wound J1 back and turned it round in
+        the last 0.05-0.1 s at 3.5 times the DMP's accelerations)."""
+        length = sum(share * self.path_lengths[i] for i, share in mix)
+        start_share = sum(share * self.start_speeds[i] for i, share in mix)
+        need = 3.0 * length / (max(float(np.linalg.norm(goal_velocity)), 1e-6) * (1.0 + 2.0 * start_share))
+        return float(np.clip(need, MIN_STROKE_TIME, strike_time))
 
     def start_state(self, mix: list[tuple[int, float]], goal: np.ndarray, goal_velocity: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -237,6 +259,7 @@ class SedsStrike:
         self.passed = False
         self.speed = 0.0
         self._path = 0.0
+        self._path_error = 0.0
 
     def start(self, t: float, q: np.ndarray, qd: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray,
               hit_time: float) -> None:
@@ -248,6 +271,7 @@ class SedsStrike:
         self._lateral = self._velocity - self.speed * self.field(self._x)
         self.hit_time = hit_time
         self._measure_path()
+        self._path_error = 0.0
 
     def retarget(self, goal: np.ndarray, goal_velocity: np.ndarray, hit_time: float) -> None:
         self.field.configure(goal, goal_velocity)
@@ -267,40 +291,54 @@ class SedsStrike:
                 break
             x = x + step
             length += PATH_STEP
+        # a re-measured path takes over gradually (PATH_BLEND): at once, a 0.07 rad jump 30 ms before the hit
+        # asked the timing law for 450 rad/s² in one step
+        self._path_error = self.path_left() - length
         self._path, self._measured_goal = length, f.goal.copy()
 
     def path_left(self) -> float:
         """The path length from the reference to the target [rad]."""
-        return max(self._path, 0.0)
+        return max(self._path + self._path_error, 0.0)
 
     def _asked_speed(self, x: np.ndarray, time_left: float) -> float:
-        """The path speed now that, accelerating uniformly, covers the path left in the time left and arrives at
-        the hitting speed: s = 2 L / T − v_hit (0 until the time left is what the path needs at the hitting speed
-        and less: the strike starts then; the fastest when late). Within the lock radius, the hitting speed, and
-        between it and twice it a linear blend of the two: near the lock radius the law divides a short path by
-        a short time, and switched there at once it stepped the speed by 0.3-1 rad/s (on the nominal ball the
-        stroke's largest acceleration, 51 rad/s², twice the DMP's)."""
-        f = self.field
+        """The path speed at the next control step. Guidance to the lock radius, crossed at the hitting speed
+        v_hit (the path within it is ~straight): the cubic in time from the path speed s now to v_hit there,
+        covering the path L to it in the time T left to it, planned again at every step from the current state;
+        its acceleration now is a = (6 L − 4 s T − 2 v_hit T) / T². From rest it sets off when T = 3 L / v_hit,
+        with no acceleration, holds before (a < 0 at s = 0), and asks for more when late (the fastest when out of
+        time). Within the lock radius, the hitting speed, and between it and twice it a linear blend of the two:
+        near the lock radius the guidance divides a short path by a short time.
+
+        The law it replaced, s = 2 L / T − v_hit (the speed from which a uniform acceleration arrives at v_hit),
+        set off only at T = 2 L / v_hit: every later plan that slowed the hit or brought it forward left it late
+        (launcher ball 1: 0.16 s before the hit, the bounce's plan 26 ms earlier at 3.5 instead of 4.6 rad/s),
+        and from rest a late stroke jumped to its speed at once."""
+        f, dt, s = self.field, self.dt, self.speed
         v_hit = f.speed
         limit = min(self.max_joint_speed / max(float(np.max(np.abs(f(x)))), 1e-9), MAX_SPEED_RATIO * v_hit)
         locked = min(v_hit, limit)
-        share = _lock_ramp(f.distance(x), f.lock_radius)
+        # locked only when the hit is near in time too: a plan after the bounce can move the goal onto the
+        # reference with a third of a second left (a real serve: 0.25 rad from it 0.37 s before the hit), and at
+        # the hitting speed from there it passed the target 0.11 s early
+        share = max(_lock_ramp(f.distance(x), f.lock_radius), _lock_ramp(v_hit * time_left, f.lock_radius))
         if share <= 0.0:
             return locked
-        # the guidance aims at the lock radius, crossed at the hitting speed (the path within it is ~straight)
-        lock_length = f.lock_radius
-        length = self.path_left() - lock_length
-        time_to_lock = time_left - lock_length / max(v_hit, 1e-6)
-        law = limit if time_to_lock <= self.dt else float(np.clip(2.0 * length / time_to_lock - v_hit, 0.0, limit))
+        length = self.path_left() - f.lock_radius
+        time_to_lock = time_left - f.lock_radius / max(v_hit, 1e-6)
+        if time_to_lock <= dt:
+            law = s + min(dt / SPEED_FILTER, 1.0) * (limit - s)
+        else:
+            a = (6.0 * length - 4.0 * s * time_to_lock - 2.0 * v_hit * time_to_lock) / time_to_lock ** 2
+            law = float(np.clip(s + a * dt, 0.0, limit))
         return share * law + (1.0 - share) * locked
 
     def step(self, t: float, q_measured: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference at control time t; the reference is then advanced to the next control step."""
         f, dt = self.field, self.dt
         x = self._x
-        k = dt / SPEED_FILTER
-        self.speed += min(k, 1.0) * (self._asked_speed(x, self.hit_time - t) - self.speed)
-        self._lateral *= math.exp(-k)   # a start velocity off the field's direction dies out
+        self.speed = self._asked_speed(x, self.hit_time - t)
+        self._lateral *= math.exp(-dt / SPEED_FILTER)   # a start velocity off the field's direction dies out
+        self._path_error *= math.exp(-dt / PATH_BLEND)
         direction = f(x)
         velocity = self.speed * direction + self._lateral
         acceleration = (velocity - self._velocity) / dt

@@ -129,6 +129,7 @@ class Supervisor:
         # the hitting DS of each strike (learned once per process), when it drives the strike
         self._seds_library = SedsLibrary(self.strikes) if params.generator == "seds" else None
         self._seds: SedsStrike | None = None
+        self._seds_lead = params.strike_time
         self._enter("await", 0.0)
 
     @property
@@ -159,6 +160,8 @@ class Supervisor:
             if plan is None or plan.time - t < p.min_strike_time:
                 return self.rest, zero, zero
             self._adopt(plan, t)
+            if self._seds_library is not None:
+                self._seds_lead = self._seds_library.lead(self.mix_of(plan), plan.qd, p.strike_time)
             start_strike = plan.time - self._lead(plan)
             if start_strike - t < p.min_swing_back_time:
                 # no time to swing back (a fast serve): strike at once from where the arm is, over the time left
@@ -233,6 +236,8 @@ class Supervisor:
         left: its own stroke time at the planned hitting speed (0.13-0.2 s on launcher balls) left it late
         whenever the plan after the bounce slowed the hit or brought it forward, and its swing back chased a
         start that moved with the hitting speed."""
+        if self._seds_library is not None:
+            return self._seds_lead
         return self.params.strike_time
 
     def offset_start(self, plan: HittingPlan, clip: bool) -> tuple[np.ndarray, np.ndarray]:
