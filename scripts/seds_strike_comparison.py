@@ -2,7 +2,8 @@
 perturbations of the arm (a torque pulse on the shoulder, a 50 ms actuation stall).
 
     python scripts/seds_strike_comparison.py [--balls 100] [--serves 100] [--workers 2] [--json]
-                                             [--generators dmp,seds] [--out RECORDS.jsonl]
+                                             [--generators dmp,seds] [--perturbations none,pulse,stall]
+                                             [--out RECORDS.jsonl]
                                              [--summarize RECORDS.jsonl]
                                              [--figure docs/img/seds_strike_stall.png] [--figure-seed 1]
 
@@ -63,15 +64,15 @@ def _trial(task: tuple[str, str, str, int]) -> dict:
     return {"distribution": distribution, "generator": generator, "perturbation": perturbation, **record}
 
 
-def run(balls: int, serves: int, workers: int, out: Path | None, generators: tuple[str, ...] = GENERATORS
-        ) -> list[dict]:
-    """Every cell's trials of these generators, seed by seed across the cells (so that a run cut short leaves
-    matched cells), each record appended to `out` as it comes."""
+def run(balls: int, serves: int, workers: int, out: Path | None, generators: tuple[str, ...] = GENERATORS,
+        perturbations: tuple[str, ...] = PERTURBATIONS) -> list[dict]:
+    """Every cell's trials of these generators and perturbations, seed by seed across the cells (so that a run
+    cut short leaves matched cells), each record appended to `out` as it comes."""
     from rich.progress import Progress
 
     tasks = [(d, g, p, seed) for seed in range(max(balls, serves)) for d, n in (("launcher", balls),
                                                                                ("serves", serves))
-             if seed < n for g in generators for p in PERTURBATIONS]
+             if seed < n for g in generators for p in perturbations]
     if out is not None and out.is_file():   # a run cut short goes on where it stopped
         done = {(r["distribution"], r["generator"], r["perturbation"], r["seed"]) for r in _read(out)}
         tasks = [task for task in tasks if task not in done]
@@ -110,13 +111,16 @@ def _stroke(records: list[dict]) -> dict:
 
 def summarize(records: list[dict]) -> dict:
     """Per distribution and perturbation: each generator's return rate over the seeds played in every cell of
-    that distribution (a run cut short compares the same balls only)."""
+    that distribution (a run cut short compares the same balls only; a perturbation left out of the run, or
+    played by one generator only, is left out)."""
     out = {}
     for d in DISTRIBUTIONS:
         of_d = [r for r in records if r["distribution"] == d]
+        played = [p for p in PERTURBATIONS
+                  if all(any((r["generator"], r["perturbation"]) == (g, p) for r in of_d) for g in GENERATORS)]
         seeds = set.intersection(*[{r["seed"] for r in of_d if (r["generator"], r["perturbation"]) == (g, p)}
-                                   for g in GENERATORS for p in PERTURBATIONS]) if of_d else set()
-        for p in PERTURBATIONS:
+                                   for g in GENERATORS for p in played]) if played else set()
+        for p in played:
             cells = {g: sorted((r for r in of_d if (r["generator"], r["perturbation"]) == (g, p)
                                 and r["seed"] in seeds), key=lambda r: r["seed"]) for g in GENERATORS}
             if not cells["dmp"]:
@@ -185,6 +189,8 @@ def main() -> None:
     parser.add_argument("--generators", default=",".join(GENERATORS),
                         help="play only these generators' cells (comma-separated; the others' records can come "
                              "from another run into the same --out)")
+    parser.add_argument("--perturbations", default=",".join(PERTURBATIONS),
+                        help="play only these perturbations' cells (comma-separated)")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--figure", type=Path, default=None)
     parser.add_argument("--figure-seed", type=int, default=1)
@@ -199,6 +205,10 @@ def main() -> None:
     if not generators or any(g not in GENERATORS for g in generators):
         parser.exit(2, f"seds_strike_comparison.py: --generators must name {' or '.join(GENERATORS)}, "
                        f"got '{args.generators}'\n")
+    perturbations = tuple(p for p in args.perturbations.split(",") if p)
+    if not perturbations or any(p not in PERTURBATIONS for p in perturbations):
+        parser.exit(2, f"seds_strike_comparison.py: --perturbations must name {', '.join(PERTURBATIONS)}, "
+                       f"got '{args.perturbations}'\n")
     if args.workers < 1:
         parser.exit(2, f"seds_strike_comparison.py: --workers must be >= 1, got {args.workers}\n")
     if args.summarize is not None:
@@ -206,7 +216,7 @@ def main() -> None:
             parser.exit(2, f"seds_strike_comparison.py: --summarize: '{args.summarize}' does not exist\n")
         records = _read(args.summarize)
     else:
-        records = run(args.balls, args.serves, args.workers, args.out, generators) if args.balls + args.serves else []
+        records = run(args.balls, args.serves, args.workers, args.out, generators, perturbations) if args.balls + args.serves else []
         if args.out is not None:   # the table of every trial in the file, those of an earlier run included
             records = _read(args.out)
     table = summarize(records)

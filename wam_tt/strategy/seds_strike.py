@@ -300,7 +300,7 @@ class SedsStrike:
         """The path length from the reference to the target [rad]."""
         return max(self._path + self._path_error, 0.0)
 
-    def _asked_speed(self, x: np.ndarray, time_left: float) -> float:
+    def _asked_speed(self, x: np.ndarray, time_left: float, lag: float) -> float:
         """The path speed at the next control step. Guidance to the lock radius, crossed at the hitting speed
         v_hit (the path within it is ~straight): the cubic in time from the path speed s now to v_hit there,
         covering the path L to it in the time T left to it, planned again at every step from the current state;
@@ -323,7 +323,7 @@ class SedsStrike:
         share = max(_lock_ramp(f.distance(x), f.lock_radius), _lock_ramp(v_hit * time_left, f.lock_radius))
         if share <= 0.0:
             return locked
-        length = self.path_left() - f.lock_radius
+        length = self.path_left() + lag - f.lock_radius
         time_to_lock = time_left - f.lock_radius / max(v_hit, 1e-6)
         if time_to_lock <= dt:
             law = s + min(dt / SPEED_FILTER, 1.0) * (limit - s)
@@ -336,10 +336,14 @@ class SedsStrike:
         """The reference at control time t; the reference is then advanced to the next control step."""
         f, dt = self.field, self.dt
         x = self._x
-        self.speed = self._asked_speed(x, self.hit_time - t)
+        direction = f(x)
+        # the law times the arm, not the reference: the path left is counted from the measured joints (the
+        # reference's path left plus how far the arm lags it along the field). Timed from the reference, a stroke
+        # stalled 0.15 s before the hit left the arm 0.04 rad behind a reference that arrived on time
+        lag = 0.0 if q_measured is None else float((x - np.asarray(q_measured, float)) @ direction)
+        self.speed = self._asked_speed(x, self.hit_time - t, lag)
         self._lateral *= math.exp(-dt / SPEED_FILTER)   # a start velocity off the field's direction dies out
         self._path_error *= math.exp(-dt / PATH_BLEND)
-        direction = f(x)
         velocity = self.speed * direction + self._lateral
         acceleration = (velocity - self._velocity) / dt
         self._velocity = velocity
