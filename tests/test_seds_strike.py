@@ -46,10 +46,10 @@ def parts():
     return cfg, strike, robot, planner, rest, plan
 
 
-def _closed_loop(cfg, strike, robot, planner, rest, plan, stall=None, desired=None):
+def _closed_loop(cfg, strike, robot, planner, rest, plan, stall=None, desired=None, seen=0.2):
     """Run the stroke on the simulated arm; returns times, measured q, qd and the supervisor. `stall`: (start,
     duration) during which the motors give zero torque (the world's actuation stall, applied here by hand);
-    `desired`, a list, gets the desired (q, qd, qdd) of every control step."""
+    `desired`, a list, gets the desired (q, qd, qdd) of every control step; `seen`: when the plan arrives [s]."""
     sup = Supervisor([strike], (planner.ik.lo, planner.ik.hi), rest, DT, SupervisorParams.from_config(cfg.strategy))
     control = InverseDynamicsController(robot, np.array(cfg.robot.kp), np.array(cfg.robot.kd), dt=DT)
     world = World(cfg)
@@ -59,7 +59,7 @@ def _closed_loop(cfg, strike, robot, planner, rest, plan, stall=None, desired=No
     t = 0.0
     while t < HIT_TIME + 0.1:
         q, qd = world.encoders()
-        q_des, qd_des, qdd_des = sup.desired(t, q, qd, plan if t >= 0.2 else None)
+        q_des, qd_des, qdd_des = sup.desired(t, q, qd, plan if t >= seen else None)
         if desired is not None:
             desired.append((q_des, qd_des, qdd_des))
         tau = control.torque(q, qd, q_des, qd_des, qdd_des)
@@ -135,6 +135,32 @@ def test_the_seds_stroke_asks_no_more_acceleration_than_the_dmp(parts):
         desired = []
         times, _, _, sup = _closed_loop(c, strike, robot, planner, rest, plan, desired=desired)
         peaks[generator] = _peak_acceleration(sup, times, desired)
+    print(peaks)
+    assert peaks["seds"] <= peaks["dmp"]
+
+
+def test_a_ball_seen_late_is_struck_from_the_approach_start_no_harder_than_by_the_dmp(parts):
+    """A plan first seen 0.85 s before the hit: too late for the shortest swing back and the DMP's strike time
+    (0.3 + 0.6 s), so the DMP strikes from rest. The hitting system swings back for what is left after the time
+    its approach needs (here 0.48 s) and strikes from the approach's start, on time, and asks no more
+    acceleration than the DMP (struck from rest too, its field ran round the rest posture and asked 3.5 times
+    the DMP's acceleration on launcher balls, which are seen 0.7-0.75 s before the hit)."""
+    cfg, strike, robot, planner, rest, plan = parts
+    seen = plan.time - 0.85
+    peaks = {}
+    for generator in ("dmp", "seds"):
+        c = cfg.replace(strategy=dataclasses.replace(cfg.strategy, generator=generator))
+        desired = []
+        times, qs, qds, sup = _closed_loop(c, strike, robot, planner, rest, plan, desired=desired, seen=seen)
+        names = [s.name for s in sup.log.stages]
+        if generator == "seds":
+            assert names[:4] == ["await", "swing_back", "strike", "follow_through"]
+            pos, vel, t_hit = _errors(robot, plan, times, qs, qds)
+            assert pos < 0.01 and abs(t_hit - plan.time) <= 3 * DT + 1e-9 and vel < 0.1
+        start = {s.name: s.start for s in reversed(sup.log.stages)}
+        window = (times >= seen) & (times <= start["follow_through"])
+        qdd = np.diff(np.array([d[1] for d in desired]), axis=0) / DT
+        peaks[generator] = float(np.abs(qdd[window[1:]]).max())
     print(peaks)
     assert peaks["seds"] <= peaks["dmp"]
 

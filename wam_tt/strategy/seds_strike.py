@@ -77,6 +77,8 @@ MAX_SPEED_RATIO = 1.5
 #: the shortest stroke after a swing back [s]: a demonstrated approach (0.66 rad for the forehand) from rest at a
 #: uniform acceleration to a hitting speed of 4.5 rad/s takes 0.3 s
 MIN_STROKE_TIME = 0.3
+#: the timing law's guidance ends this long before the lock radius is due [s] (see `SedsStrike._asked_speed`)
+MIN_GUIDANCE_TIME = 0.02
 #: time constant with which a re-measured path length takes over from the progress counted [s]
 PATH_BLEND = 0.03
 #: the path rollout's step along the streamline [rad]
@@ -305,9 +307,10 @@ class SedsStrike:
         v_hit (the path within it is ~straight): the cubic in time from the path speed s now to v_hit there,
         covering the path L to it in the time T left to it, planned again at every step from the current state;
         its acceleration now is a = (6 L − 4 s T − 2 v_hit T) / T². From rest it sets off when T = 3 L / v_hit,
-        with no acceleration, holds before (a < 0 at s = 0), and asks for more when late (the fastest when out of
-        time). Within the lock radius, the hitting speed, and between it and twice it a linear blend of the two:
-        near the lock radius the guidance divides a short path by a short time.
+        with no acceleration, holds before (a < 0 at s = 0), and asks for more when late (at most MAX_SPEED_RATIO
+        v_hit); in its last MIN_GUIDANCE_TIME it keeps its speed. Within the lock radius, the hitting speed, and
+        between it and twice it (in distance or in time at the hitting speed) a linear blend of the two: near the
+        lock radius the guidance divides a short path by a short time.
 
         The law it replaced, s = 2 L / T − v_hit (the speed from which a uniform acceleration arrives at v_hit),
         set off only at T = 2 L / v_hit: every later plan that slowed the hit or brought it forward left it late
@@ -325,8 +328,11 @@ class SedsStrike:
             return locked
         length = self.path_left() + lag - f.lock_radius
         time_to_lock = time_left - f.lock_radius / max(v_hit, 1e-6)
-        if time_to_lock <= dt:
-            law = s + min(dt / SPEED_FILTER, 1.0) * (limit - s)
+        if time_to_lock <= MIN_GUIDANCE_TIME:
+            # (nearly) out of guidance time short of the lock radius: keep the speed and let the blend hand over
+            # to the hitting speed. The cubic's acceleration grows as 1 / T²: in its last few milliseconds it
+            # swung between stopping and the fastest, and stepped the speed by 0.2 rad/s in one control step
+            law = s
         else:
             a = (6.0 * length - 4.0 * s * time_to_lock - 2.0 * v_hit * time_to_lock) / time_to_lock ** 2
             law = float(np.clip(s + a * dt, 0.0, limit))
