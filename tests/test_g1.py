@@ -154,6 +154,20 @@ def test_the_arm_stays_inside_its_speed_torque_and_range_limits(cfg, seed):
     assert np.all(episode.q >= robot.q_min) and np.all(episode.q <= robot.q_max)
 
 
+#: real serves (`--scenario replay`, configs/real_table.toml) whose wrist ran 0.023-0.034 rad into its stop while
+#: the reference was held at the soft range's edge (it arrived there at 7-11 rad/s, the 5 N m wrist's PD too soft
+#: to stop it in time); bent onto the range over the margin before it, each stays 0.03 rad or more inside
+SERVES_INTO_STOP = (5855508971597870112, 5231384784097021183, 5351271039676313353, 5423452338663918761)
+
+
+@pytest.mark.parametrize("seed", SERVES_INTO_STOP)
+def test_a_wrist_arriving_fast_at_its_soft_range_stays_out_of_its_stop(seed):
+    cfg = load(["g1", "real_table"])
+    robot = RobotModel.from_config(cfg.robot, cfg.racket)
+    _, episode = run_trial(cfg, "replay", seed, keep_episode=True)
+    assert np.all(episode.q >= robot.q_min) and np.all(episode.q <= robot.q_max)
+
+
 def test_a_bad_model_name_is_one_line_and_exit_2():
     run = wam_tt("trial", "--set", 'robot.model="atlas"', "--json")
     assert run.returncode == 2

@@ -127,3 +127,37 @@ def test_a_strike_from_rest_reaches_the_plan_smoothly_and_is_costed_as_made(part
     cost = HitCost(cfg.strategy, robot, _supervisor(cfg, demo, planner, rest))
     speed, accel = cost.swing(plan, 0.0, rest, sup.offset_start(plan, clip=False)[0])
     assert speed == pytest.approx(peak_speed, rel=0.05) and accel == pytest.approx(peak_accel, rel=0.1)
+
+
+def test_a_reference_is_bent_smoothly_onto_the_soft_range_before_its_edge(parts):
+    """A reference that runs past a joint's soft range at 10 rad/s: with an approach band it is the unbent one
+    until the band, never reaches the edge, slows to a stop at it, and its velocity and acceleration are the
+    derivatives of its position (finite differences); without a band it is held at the edge."""
+    cfg, demo, _robot, planner, rest = parts
+    strikes = [Strike.imitate("strike 0", demo, SupervisorParams.n_weights)]
+    band = 0.1
+    lo, hi = planner.ik.lo, planner.ik.hi
+    bent = Supervisor(strikes, (lo, hi), rest, DT, SupervisorParams.from_config(cfg.strategy), approach=band)
+    held = Supervisor(strikes, (lo, hi), rest, DT, SupervisorParams.from_config(cfg.strategy))
+    h = 1e-5
+    times = np.arange(0.0, 0.12, h)
+    joint = 3
+    # joint 4 passes its upper edge at t = 0.05 s, 10 rad/s, slowing at 50 rad/s², and joint 1 its lower edge
+    path = np.zeros((times.size, rest.size)) + 0.5 * (lo + hi)
+    path[:, joint] = hi[joint] + 10.0 * (times - 0.05) - 25.0 * (times - 0.05) ** 2
+    path[:, 0] = lo[0] - 10.0 * (times - 0.05)
+    velocity = np.zeros_like(path)
+    velocity[:, joint] = 10.0 - 50.0 * (times - 0.05)
+    velocity[:, 0] = -10.0
+    accel = np.zeros_like(path)
+    accel[:, joint] = -50.0
+    q, qd, qdd = (np.array(x) for x in zip(*(bent._within_limits(*row) for row in zip(path, velocity, accel))))
+    assert np.all(q <= hi) and np.all(q >= lo)
+    far = (path < hi - band) & (path > lo + band)
+    assert np.array_equal(q[far], path[far]) and np.array_equal(qd[far], velocity[far])
+    for j in (0, joint):
+        assert np.allclose(np.gradient(q[:, j], h), qd[:, j], atol=1e-3)
+        assert np.allclose(np.gradient(qd[:, j], h)[2:-2], qdd[2:-2, j], rtol=1e-3, atol=0.5)
+        assert abs(qd[-1, j]) < 0.05 * 10.0    # 0.07 s past the edge: nearly stopped, short of it
+    hq, hqd, _ = held._within_limits(path[-1], velocity[-1], accel[-1])
+    assert hq[joint] == hi[joint] and hqd[joint] == 0.0 and hq[0] == lo[0]

@@ -108,7 +108,7 @@ class Brain:
         self.planner = self.planners[0]
         dt = 1.0 / belief.robot.control_rate
         self.supervisor = Supervisor(self.strikes, (self.planner.ik.lo, self.planner.ik.hi), self.rest, dt,
-                                     SupervisorParams.from_config(s))
+                                     SupervisorParams.from_config(s), approach=belief.robot.range_margin)
         self.hit_cost = HitCost(s, self.robot, self.supervisor)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd),

@@ -109,12 +109,14 @@ class SupervisorLog:
 
 class Supervisor:
     def __init__(self, strikes: list[Strike], limits: tuple[np.ndarray, np.ndarray], rest: np.ndarray,
-                 control_dt: float, params: SupervisorParams):
-        """`strikes`: the library (one or more); `limits`: the joints' soft range (lower, upper) [rad]."""
+                 control_dt: float, params: SupervisorParams, approach: float = 0.0):
+        """`strikes`: the library (one or more); `limits`: the joints' soft range (lower, upper) [rad], which
+        the reference approaches smoothly over its last `approach` rad (0: held at its edge)."""
         self.params = params
         self.strikes = list(strikes)
         self.rest = np.asarray(rest, dtype=float)
         self.q_min, self.q_max = limits
+        self.approach = float(approach)
         self.dt = control_dt
         n = self.rest.size
         self.log = SupervisorLog()
@@ -254,12 +256,30 @@ class Supervisor:
         return q, qd
 
     def _within_limits(self, q, qd, qdd):
-        """The swing back ends moving, and a quintic that ends moving can overshoot: hold a joint at its soft
-        limit rather than drive it into the stop."""
-        out = (q < self.q_min) | (q > self.q_max)
-        if out.any():
-            q = np.clip(q, self.q_min, self.q_max)
-            qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
+        """The swing back ends moving, a quintic that ends moving can overshoot, and a stroke that takes up a
+        large offset can bulge past a joint's range: the reference is bent smoothly onto the soft range over its
+        last `approach` rad (a tanh, with the velocity and acceleration that go with it), so that a joint arriving
+        fast is slowed by the reference before the edge rather than stopped by it there (held at the edge, a 5 N m
+        wrist arriving at 7-11 rad/s ran 0.03 rad into its stop). Without an approach band: held at the edge."""
+        band = self.approach
+        if band <= 0.0:
+            out = (q < self.q_min) | (q > self.q_max)
+            if out.any():
+                q = np.clip(q, self.q_min, self.q_max)
+                qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
+            return q, qd, qdd
+        upper, lower = self.q_max - band, self.q_min + band
+        up, down = q > upper, q < lower
+        if not (up.any() or down.any()):
+            return q, qd, qdd
+        bent = up | down
+        side = np.where(up, 1.0, -1.0)          # toward the edge the joint is bent onto
+        knee = np.where(up, upper, lower)
+        depth = np.tanh(np.where(bent, side * (q - knee) / band, 0.0))
+        slope = 1.0 - depth * depth             # d(bent q)/dq
+        q = np.where(bent, knee + side * band * depth, q)
+        qdd = np.where(bent, qdd * slope - side * 2.0 * qd * qd * slope * depth / band, qdd)
+        qd = np.where(bent, qd * slope, qd)
         return q, qd, qdd
 
     def _follow_through_time(self, y: np.ndarray, yd: np.ndarray) -> float:
