@@ -11,6 +11,7 @@ import pytest
 
 from wam_tt import ballistics, belief, validation
 from wam_tt.config import Config, ConfigError, load
+from wam_tt.episode import run_trial
 from wam_tt.package_data import PACKAGE_DIR
 from wam_tt.world.launcher import Launcher, RallyGun, trial_rng
 from wam_tt.world.sim import World
@@ -48,6 +49,15 @@ def test_real_balls_file_sets_the_published_rally_statistics():
     # the same with the real table after it: the rally set was measured on that table
     both = load([REAL_BALLS, REAL_TABLE])
     assert both.launcher == c and both.realism.table_cor == (0.955, 0.985)
+
+
+def test_a_slow_rally_ball_is_decided_within_the_files_trial_time():
+    """A high rally ball, hit after its bounce and still on its way back to the opponent 3 s after it was thrown
+    (a default-length trial ended it undecided, `hit_not_returned`): the file gives it the time to land."""
+    cfg = load(REAL_BALLS)
+    result, _ = run_trial(cfg, "launcher", 5582388449203389898)
+    assert result.hit and result.outcome != "hit_not_returned"
+    assert 3.0 < result.sim_s < cfg.trial.duration
 
 
 @pytest.mark.parametrize("what", ["speed", "spin"])
