@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -15,6 +16,7 @@ from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.hitting import HittingParams, HittingPlanner
+from wam_tt.strategy.hitting_point import HitCost
 from wam_tt.strategy.library import Strike
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
 
@@ -109,6 +111,57 @@ def test_a_serve_mispredicted_before_its_bounce_is_chosen_again_during_the_strik
     assert sum(r.extra["strike_rechoices"] >= 1 for r in results) >= 2
     assert all(r.prediction_error_m < 0.03 for r in results)
     assert sum(r.returned for r in results) >= 3
+
+
+def test_the_blades_clearance_is_its_lowest_rim_point_over_the_table():
+    """`HitCost.clearance` against the blade drawn as points: its rim (radius) at both faces (thickness), in the
+    racket frame of each posture, the lowest over the table less the table's height."""
+    cfg = config.Config()
+    robot = RobotModel.from_config(cfg.robot, cfg.racket)
+    cost = HitCost(cfg.strategy, robot, None, cfg.table, cfg.racket)
+    rng = np.random.default_rng(3)
+    rest = np.array(cfg.robot.rest_posture)
+    postures = rest + rng.uniform(-0.8, 0.8, size=(40, rest.size))
+    angles = np.linspace(0.0, 2.0 * np.pi, 3601)
+    rim = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1) * cfg.racket.radius
+    faces = [rim + [0.0, 0.0, side * cfg.racket.thickness / 2] for side in (-1.0, 1.0)]
+    centre, rotation = robot.racket_pose(postures)
+    lowest, over = [], []
+    for c, rot in zip(centre, rotation):
+        points = np.concatenate([c + f @ rot.T for f in faces])
+        lowest.append(points[:, 2].min())
+        over.append(abs(c[0]) < cfg.table.width / 2 + cfg.racket.radius and
+                    abs(c[1]) < cfg.table.length / 2 + cfg.racket.radius)
+    assert any(over) and not all(over)
+    expected = min(z for z, o in zip(lowest, over) if o) - cfg.table.height
+    assert cost.clearance(postures) == pytest.approx(expected, abs=1e-6)
+    assert cost.clearance(postures[~np.array(over)]) == np.inf
+
+
+#: real serves (on their table) whose strike, moved onto a hitting point over the table, swept the racket into the
+#: table's top before the hit and sent the ball out (the arm, held back by the table, met it late), measured on the
+#: simulator's contacts; with the strike's racket path checked against the table, each is met clear of it
+SERVES_INTO_THE_TABLE = (1412326431788319655, 2166971069779467371, 422317622377684260)
+
+
+def test_a_strike_through_the_table_is_not_chosen(monkeypatch):
+    cfg = config.load(CONFIGS_DIR / "real_table.toml")
+    contacts = []
+    step = mujoco.mj_step
+
+    def step_and_watch(m, d, *args):
+        step(m, d, *args)
+        racket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "racket")
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+        if any({c.geom1, c.geom2} == {racket, table} for c in d.contact[:d.ncon]):
+            contacts.append(d.time)
+
+    monkeypatch.setattr(mujoco, "mj_step", step_and_watch)
+    for seed in SERVES_INTO_THE_TABLE:
+        contacts.clear()
+        result, _ = episode.run_trial(cfg, "replay", seed)
+        assert result.hit and not any(t < result.hit_time_s for t in contacts), (seed, contacts[:1])
+        assert result.returned
 
 
 @pytest.mark.parametrize("overrides, message", [

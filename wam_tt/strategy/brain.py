@@ -109,7 +109,7 @@ class Brain:
         dt = 1.0 / belief.robot.control_rate
         self.supervisor = Supervisor(self.strikes, (self.planner.ik.lo, self.planner.ik.hi), self.rest, dt,
                                      SupervisorParams.from_config(s), approach=belief.robot.range_margin)
-        self.hit_cost = HitCost(s, self.robot, self.supervisor)
+        self.hit_cost = HitCost(s, self.robot, self.supervisor, belief.table, belief.racket)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd),
                                                     friction_rate=belief.robot.friction_adaptation, dt=dt,
@@ -279,6 +279,9 @@ class Brain:
                 if self.plan is not None:
                     planner.remember(self.plan)
             plan = self._plan_for(prediction, t, q)
+            if plan is not None and self.supervisor.stage == "strike" and \
+                    not self.hit_cost.strike_clears_table(plan, t):
+                plan = None   # the strike, moved onto this point from where it is, would strike the table first
             if plan is not None and (best is None or plan.cost < best.cost):
                 best, best_y = plan, plane_y
         if best is not None and waits(best.spread, best.time):

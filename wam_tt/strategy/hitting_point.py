@@ -21,6 +21,10 @@ weighted by a `strategy.cost_*` key and each about 1 where the arm is at its lim
 - fallback: a shot that gave up the flight or the target it was asked for (the predicted landing is then
   elsewhere).
 
+A plan whose strike would sweep the racket through the table is infeasible too (`HitCost.clearance`): the
+demonstrated stroke moved onto a hitting point over the table can dip its blade below the table's top on its
+way up to the ball (measured: 50 of 168 real serves lost had the racket strike the table before the hit).
+
 `StrikeSelector` gives each plan its strikes' shares: none for a library of one (the first strike), the nearest
 demonstration, or the gating's mixture (`strategy.selection`).
 """
@@ -28,7 +32,7 @@ demonstration, or the gating's mixture (`strategy.selection`).
 from __future__ import annotations
 
 import copy
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -36,7 +40,7 @@ from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.library import Strike, augmented_state
 
 if TYPE_CHECKING:
-    from wam_tt.config import StrategyConfig
+    from wam_tt.config import RacketConfig, StrategyConfig, TableConfig
     from wam_tt.robot.model import RobotModel
     from wam_tt.strategy.hitting import HittingPlan
     from wam_tt.strategy.supervisor import Supervisor
@@ -44,14 +48,27 @@ if TYPE_CHECKING:
 RANGE_MARGIN = 0.3        # [rad] a joint this close to its range costs (1 at the range)
 QUINTIC_PEAK = 5.7735     # peak |q̈| of a rest-to-rest quintic over distance d and time T is 5.77 d / T²
 QUINTIC_SPEED = 1.875     # and its peak |q̇| 1.875 d / T
-STROKE_SAMPLES = 61       # a strike from rest is checked at this many times (10 ms apart over 0.6 s)
+STROKE_SAMPLES = 61       # a strike is checked at this many times (10 ms apart over 0.6 s)
+TABLE_CLEARANCE = 0.01    # [m] the racket's blade kept at least this far above the table's top on its strike
+REHEARSAL_STEP = 0.01     # [s] a strike under way is looked ahead at this step for a point chosen again
+
+
+class Stroke(NamedTuple):
+    """A strike's desired joint motion at STROKE_SAMPLES times over its duration, (T, n) each."""
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
 
 
 class HitCost:
-    def __init__(self, strategy: StrategyConfig, robot: RobotModel, supervisor: Supervisor):
+    def __init__(self, strategy: StrategyConfig, robot: RobotModel, supervisor: Supervisor, table: TableConfig,
+                 racket: RacketConfig):
+        """`table` and `racket`: the brain's belief of them (where the table's top is, how large the blade)."""
         self.s = strategy
         self.robot = robot
         self.supervisor = supervisor
+        self.table = table
+        self.racket = racket
         self._scratch: list | None = None
         self.weights = {"time": strategy.cost_time, "range": strategy.cost_range, "speed": strategy.cost_speed,
                         "accel": strategy.cost_accel, "torque": strategy.cost_torque,
@@ -70,9 +87,14 @@ class HitCost:
         s, sup = self.s, self.supervisor
         start, _ = sup.offset_start(plan, clip=False)
         if sup.stage in ("await", "swing_back"):
-            swing_speed, accel = self.swing(plan, t, q_now, start)
+            swing_speed, accel, stroke = self.swing(plan, t, q_now, start)
             if swing_speed > s.max_swing_speed or accel > s.max_swing_accel:
                 return None
+            if self.near_table(plan):
+                if stroke is None:
+                    stroke = self.stroke(plan, sup.lead(plan), from_rest=False)
+                if self.clearance(stroke.q) < TABLE_CLEARANCE:
+                    return None
         else:
             # the strike is under way: its start is behind the arm, and the re-planned point only moves its goal
             swing_speed = accel = 0.0
@@ -93,48 +115,76 @@ class HitCost:
                 "bounce": max(0.0, 1.0 - (plan.after_bounce or 0.0) / s.correction_time),
                 "fallback": 1.0 if plan.fallback else 0.0}
 
-    def swing(self, plan: HittingPlan, t: float, q_now: np.ndarray, start: np.ndarray) -> tuple[float, float]:
+    def swing(self, plan: HittingPlan, t: float, q_now: np.ndarray, start: np.ndarray
+              ) -> tuple[float, float, Stroke | None]:
         """Peak joint speed and acceleration of getting from the current posture to the strike's `start`: a
         quintic swing back over the time the strike leaves, or, where the supervisor will not swing there, the
         offset the strike itself must take up on its way. From rest that is with less than the shortest swing
-        back (the supervisor then strikes at once); during the swing back, with less than the shortest re-aim
-        (the swing back then keeps its course, and a new start would be re-aimed at over the time left: 2.4 rad
-        in 0.16 s, measured, threw the G1's wrist past its speed limit)."""
+        back (the supervisor then strikes at once: the stroke it makes is returned too); during the swing back,
+        with less than the shortest re-aim (the swing back then keeps its course, and a new start would be
+        re-aimed at over the time left: 2.4 rad in 0.16 s, measured, threw the G1's wrist past its speed
+        limit)."""
         s = self.s
         distance = float(np.max(np.abs(start - q_now)))
         time_left = plan.time - t
         swing_time = time_left - s.strike_time
         if self.supervisor.stage != "swing_back" and swing_time < s.min_swing_back_time and s.generator == "dmp":
-            return self.struck_from_rest(plan, time_left)
+            stroke = self.stroke(plan, time_left, from_rest=True)
+            return float(np.max(np.abs(stroke.qd))), float(np.max(np.abs(stroke.qdd))), stroke
         shortest = s.min_reaim_time if self.supervisor.stage == "swing_back" else s.min_swing_back_time
         if swing_time <= shortest:
             swing_time = time_left
-        return QUINTIC_SPEED * distance / swing_time, QUINTIC_PEAK * distance / swing_time**2
+        return QUINTIC_SPEED * distance / swing_time, QUINTIC_PEAK * distance / swing_time**2, None
 
-    def struck_from_rest(self, plan: HittingPlan, duration: float) -> tuple[float, float]:
-        """Peak joint speed and acceleration of the strike the supervisor makes at once from rest (no time to
-        swing back): its primitives' demonstrated stroke offset to the plan, plus the quintic that fades the offset
-        from rest out over most of it (Supervisor._start_strike), evaluated on copies of the primitives (the
-        supervisor's own are running state). A quintic from rest to the offset start over the time left, the
-        estimate of a swing back, misses the stroke's own speed on top of it."""
+    def stroke(self, plan: HittingPlan, duration: float, from_rest: bool) -> Stroke:
+        """The strike the supervisor makes for `plan` over `duration`: its primitives' demonstrated stroke offset
+        to the plan, evaluated on copies of the primitives (the supervisor's own are running state); struck at
+        once from rest (no time to swing back), plus the quintic that fades the offset from rest out over most of
+        it (Supervisor._start_strike). A quintic from rest to the offset start over the time left, the estimate
+        of a swing back, misses the stroke's own speed on top of it."""
         sup = self.supervisor
         if self._scratch is None:
             self._scratch = [copy.deepcopy(k.primitive) for k in sup.strikes]
         duration = max(duration, sup.params.min_strike_time * 0.5)
         times = np.linspace(0.0, duration, STROKE_SAMPLES)
-        qd = np.zeros((STROKE_SAMPLES, sup.rest.size))
-        qdd = np.zeros_like(qd)
+        q = np.zeros((STROKE_SAMPLES, sup.rest.size))
+        qd, qdd = np.zeros_like(q), np.zeros_like(q)
         start, start_qd = np.zeros_like(sup.rest), np.zeros_like(sup.rest)
         primitives = [self._scratch[i] for i, _ in sup.mix_of(plan)]
         for primitive, share in sup.configure_stroke(plan, duration, primitives):
-            _, yd, ydd = primitive.rollout(times)
+            y, yd, ydd = primitive.rollout(times)
+            q += share * y
             qd += share * yd
             qdd += share * ydd
             start, start_qd = start + share * primitive.start, start_qd + share * primitive.start_velocity
-        _, fade_qd, fade_qdd = sup.correction(0.0, duration, sup.rest - start, -start_qd).sample(times)
-        qd += fade_qd
-        qdd += fade_qdd
-        return float(np.max(np.abs(qd))), float(np.max(np.abs(qdd)))
+        if from_rest:
+            fade = sup.correction(0.0, duration, sup.rest - start, -start_qd).sample(times)
+            q, qd, qdd = q + fade[0], qd + fade[1], qdd + fade[2]
+        return Stroke(q, qd, qdd)
+
+    def strike_clears_table(self, plan: HittingPlan, t: float) -> bool:
+        """Whether the strike under way, moved onto a point chosen again for it at t, keeps the racket above the
+        table on its way (`Supervisor.rehearse`: the goal and duration follow the new point from where the
+        stroke is, unlike a stroke planned from its start)."""
+        if not self.near_table(plan) or self.s.generator != "dmp":
+            return True
+        return self.clearance(self.supervisor.rehearse(plan, t, REHEARSAL_STEP)) >= TABLE_CLEARANCE
+
+    def near_table(self, plan: HittingPlan) -> bool:
+        """Whether the strike can come near the table's top: it swings forward (+y) up to the ball, so a hit
+        farther behind the table's end than a blade's width has its whole strike behind it."""
+        return plan.ball_pos[1] > -self.table.length / 2 - 2.0 * self.racket.radius
+
+    def clearance(self, postures: np.ndarray) -> float:
+        """The least height of the racket's blade (a disc of the racket's radius and thickness) above the table's
+        top over the postures where it is over the table (inf where it never is) [m]."""
+        centre, rotation = self.robot.racket_pose(postures)
+        normal_z = np.abs(rotation[:, 2, 2])
+        lowest = (centre[:, 2] - self.racket.radius * np.sqrt(np.maximum(0.0, 1.0 - normal_z ** 2))
+                  - 0.5 * self.racket.thickness * normal_z)
+        table, r = self.table, self.racket.radius
+        over = (np.abs(centre[:, 0]) < table.width / 2 + r) & (np.abs(centre[:, 1]) < table.length / 2 + r)
+        return float(np.min(lowest[over] - table.height)) if over.any() else np.inf
 
     def __call__(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> float | None:
         """The plan's hitting cost; None for an infeasible one (`terms`)."""

@@ -29,7 +29,8 @@ and the joint encoders.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+import copy
+from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -161,7 +162,7 @@ class Supervisor:
             if plan is None or plan.time - t < p.min_strike_time:
                 return self.rest, zero, zero
             self._adopt(plan, t)
-            start_strike = plan.time - self._lead(plan)
+            start_strike = plan.time - self.lead(plan)
             if start_strike - t < p.min_swing_back_time:
                 # no time to swing back (a fast serve): strike at once from where the arm is, over the time left
                 self._start_strike(t, self.rest, zero)
@@ -172,11 +173,11 @@ class Supervisor:
         if self.stage == "swing_back":
             if plan is not None and plan is not self.plan:
                 self._adopt(plan, t)
-                remaining = self.plan.time - self._lead(self.plan) - t
+                remaining = self.plan.time - self.lead(self.plan) - t
                 if remaining > p.min_reaim_time:
                     # re-aim from the current reference: position, velocity and acceleration stay continuous
                     self._spline = _Spline(t, remaining, self._spline(t), self._back_state(self.plan))
-            due = t >= self.plan.time - self._lead(self.plan) - 1e-9
+            due = t >= self.plan.time - self.lead(self.plan) - 1e-9
             if self._seds_library is not None and self._spline.done(t):
                 # the plan moved the hit later after the swing back's last re-aim: the hitting DS starts from
                 # where the swing back ended (its start is fixed once the swing back can no longer be re-aimed)
@@ -208,7 +209,7 @@ class Supervisor:
         a radian or two of the stroke, more than the motors' torques give (measured on the G1's 5 N m wrist)."""
         if self.stage == "strike":
             return self.mix
-        if self.stage == "swing_back" and self.plan.time - self._lead(self.plan) - t <= self.params.min_reaim_time:
+        if self.stage == "swing_back" and self.plan.time - self.lead(self.plan) - t <= self.params.min_reaim_time:
             return self.mix_of(self.plan)
         return None
 
@@ -229,7 +230,7 @@ class Supervisor:
         total = sum(v for _, v in active)
         return [(i, v / total) for i, v in active]
 
-    def _lead(self, plan: HittingPlan) -> float:
+    def lead(self, plan: HittingPlan) -> float:
         """How long before the hit the strike begins: the nominal strike time, for the DMP (stretched over it)
         and the hitting DS alike. The DS's timing law holds it at its start until the path left needs the time
         left: its own stroke time at the planned hitting speed (0.13-0.2 s on launcher balls) left it late
@@ -327,6 +328,22 @@ class Supervisor:
             primitive.reset()
             start_q, start_qd = start_q + share * primitive.start, start_qd + share * primitive.start_velocity
         self._correction = self.correction(t, duration, q - start_q, qd - start_qd)
+
+    def rehearse(self, plan: HittingPlan, t: float, dt: float) -> np.ndarray:
+        """The desired joint postures of the DMP strike under way from t to the hit, were `plan` offered from t
+        on, stepped every `dt` (coarser than the control step: a look ahead, not a reference), played on a
+        copy: the supervisor's own primitives are running state."""
+        rehearsal = copy.copy(self)
+        rehearsal.strikes = [replace(k, primitive=copy.deepcopy(k.primitive)) for k in self.strikes]
+        rehearsal.log = SupervisorLog()
+        rehearsal._goal, rehearsal._goal_velocity = self._goal.copy(), self._goal_velocity.copy()
+        rehearsal.dt = dt
+        postures = []
+        for k in range(int(np.floor((plan.time - t) / dt + 1e-9))):
+            postures.append(rehearsal._strike_step(t + k * dt, None, plan)[0])
+            if rehearsal.stage != "strike":
+                break
+        return np.array(postures).reshape(-1, self.rest.size)
 
     def configure_stroke(self, plan: HittingPlan, duration: float, primitives: list[DMP]
                          ) -> list[tuple[DMP, float]]:
