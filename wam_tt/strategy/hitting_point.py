@@ -90,7 +90,8 @@ class HitCost:
             swing_speed, accel, stroke = self.swing(plan, t, q_now, start)
             if swing_speed > s.max_swing_speed or accel > s.max_swing_accel:
                 return None
-            if self.near_table(plan):
+            if s.generator == "dmp" and self.near_table(plan):
+                # (the hitting DS's path is its field's, not the primitives': not checked here)
                 if stroke is None:
                     stroke = self.stroke(plan, sup.lead(plan), from_rest=False)
                 if self.clearance(stroke.q) < TABLE_CLEARANCE:
@@ -166,7 +167,7 @@ class HitCost:
         """Whether the strike under way, moved onto a point chosen again for it at t, keeps the racket above the
         table on its way (`Supervisor.rehearse`: the goal and duration follow the new point from where the
         stroke is, unlike a stroke planned from its start)."""
-        if not self.near_table(plan) or self.s.generator != "dmp":
+        if self.s.generator != "dmp" or not self.near_table(plan):
             return True
         return self.clearance(self.supervisor.rehearse(plan, t, REHEARSAL_STEP)) >= TABLE_CLEARANCE
 
