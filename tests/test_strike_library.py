@@ -140,11 +140,12 @@ def test_the_blades_clearance_is_its_lowest_rim_point_over_the_table():
 
 #: real serves (on their table) whose strike, moved onto a hitting point over the table, swept the racket into the
 #: table's top before the hit and sent the ball out (the arm, held back by the table, met it late), measured on the
-#: simulator's contacts; with the strike's racket path checked against the table, each is met clear of it
-SERVES_INTO_THE_TABLE = (1412326431788319655, 2166971069779467371, 422317622377684260)
+#: simulator's contacts; with the strike's racket path costed against the table, each is met clear of it
+SERVES_INTO_THE_TABLE = (1412326431788319655, 2166971069779467371, 3760100592943725384, 7104230133245689087)
 
 
 def test_a_strike_through_the_table_is_not_chosen(monkeypatch):
+    """The simulator's contacts of the racket with the table, before the hit: none, and each serve returned."""
     cfg = config.load(CONFIGS_DIR / "real_table.toml")
     contacts = []
     step = mujoco.mj_step

@@ -391,6 +391,8 @@ class StrategyConfig:
                                        "and the stroke to correct for the bounce [s]")
     cost_fallback: float = _spec(0.5, lo=0.0, doc="hitting cost: added for a fallback shot (longer flight, "
                                                     "centre target)")
+    cost_table: float = _spec(1.0, lo=0.0, doc="hitting cost: weight of a strike whose racket would dip toward or "
+                                                 "into the table's top on its way to the ball (1 at 4 cm into it)")
 
 
 @dataclass(frozen=True)

@@ -19,11 +19,13 @@ weighted by a `strategy.cost_*` key and each about 1 where the arm is at its lim
   half (the bounce is where the prediction is least sure, and a real table's restitution and friction are known
   only roughly: a hit right after it cannot be corrected for what the bounce did);
 - fallback: a shot that gave up the flight or the target it was asked for (the predicted landing is then
-  elsewhere).
-
-A plan whose strike would sweep the racket through the table is infeasible too (`HitCost.clearance`): the
-demonstrated stroke moved onto a hitting point over the table can dip its blade below the table's top on its
-way up to the ball (measured: 50 of 168 real serves lost had the racket strike the table before the hit).
+  elsewhere);
+- table: how far the strike's racket would dip below 1 cm over the table's top on its way to the ball
+  (`HitCost.clearance`, over TABLE_SCALE): the demonstrated stroke moved onto a hitting point over the table
+  can sweep its blade into the table (measured: 50 of 168 real serves lost had the racket strike the table
+  before the hit). A cost, not a veto: the stroke is predicted as planned, and the re-plans of the strike move it
+  (as a veto it turned away strokes that had passed clear, and returned no more serves). A point chosen again
+  during the strike, where the stroke is rehearsed as it will go on, is turned away if it would strike the table.
 
 `StrikeSelector` gives each plan its strikes' shares: none for a library of one (the first strike), the nearest
 demonstration, or the gating's mixture (`strategy.selection`).
@@ -50,6 +52,7 @@ QUINTIC_PEAK = 5.7735     # peak |q̈| of a rest-to-rest quintic over distance d
 QUINTIC_SPEED = 1.875     # and its peak |q̇| 1.875 d / T
 STROKE_SAMPLES = 61       # a strike is checked at this many times (10 ms apart over 0.6 s)
 TABLE_CLEARANCE = 0.01    # [m] the racket's blade kept at least this far above the table's top on its strike
+TABLE_SCALE = 0.05        # [m] a blade this far below the clearance costs 1
 REHEARSAL_STEP = 0.01     # [s] a strike under way is looked ahead at this step for a point chosen again
 
 
@@ -73,7 +76,7 @@ class HitCost:
         self.weights = {"time": strategy.cost_time, "range": strategy.cost_range, "speed": strategy.cost_speed,
                         "accel": strategy.cost_accel, "torque": strategy.cost_torque,
                         "racket": strategy.cost_racket, "bounce": strategy.cost_bounce,
-                        "fallback": strategy.cost_fallback}
+                        "fallback": strategy.cost_fallback, "table": strategy.cost_table}
 
     def candidates(self) -> np.ndarray:
         """The planes y = const the chosen hitting point is looked for on, from the net side to the robot's:
@@ -90,15 +93,16 @@ class HitCost:
             swing_speed, accel, stroke = self.swing(plan, t, q_now, start)
             if swing_speed > s.max_swing_speed or accel > s.max_swing_accel:
                 return None
+            dip = 0.0
             if s.generator == "dmp" and self.near_table(plan):
-                # (the hitting DS's path is its field's, not the primitives': not checked here)
+                # (the hitting DS's path is its field's, not the primitives': not costed here)
                 if stroke is None:
                     stroke = self.stroke(plan, sup.lead(plan), from_rest=False)
-                if self.clearance(stroke.q) < TABLE_CLEARANCE:
-                    return None
+                dip = max(0.0, TABLE_CLEARANCE - self.clearance(stroke.q))
         else:
             # the strike is under way: its start is behind the arm, and the re-planned point only moves its goal
-            swing_speed = accel = 0.0
+            # (a point chosen again is checked against the table by the brain: strike_clears_table)
+            swing_speed = accel = dip = 0.0
         time_left = plan.time - t
         nominal = s.strike_time + s.swing_back_time
         lo, hi = sup.q_min, sup.q_max
@@ -114,7 +118,8 @@ class HitCost:
                 "torque": float(np.max(np.abs(torque) / self.robot.torque_limits)),
                 "racket": float(np.linalg.norm(plan.racket_vel)) / s.max_racket_speed,
                 "bounce": max(0.0, 1.0 - (plan.after_bounce or 0.0) / s.correction_time),
-                "fallback": 1.0 if plan.fallback else 0.0}
+                "fallback": 1.0 if plan.fallback else 0.0,
+                "table": dip / TABLE_SCALE}
 
     def swing(self, plan: HittingPlan, t: float, q_now: np.ndarray, start: np.ndarray
               ) -> tuple[float, float, Stroke | None]:
