@@ -418,17 +418,36 @@ def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: 
     at ``max_time``); the crossing is located inside its step by Newton on the RK4 sub-step. A ball that starts
     exactly on the plane is not counted as crossing it. Returns None if there is no crossing within ``max_time``.
     """
+    found = crossing_floats(_start(pos, vel, spin), model, plane_y, direction, max_time, dt, bounce)
+    if found is None:
+        return None
+    t, s, w, rows = found
+    bounces = _bounces(rows)
+    return PlaneCrossing(t, np.array(s[:3]), np.array(s[3:]), np.array(w), len(bounces), bounces)
+
+
+def start_floats(state: list[float]) -> tuple[float, ...]:
+    """The 9 floats (p, v, ω) of a state given as 9 Python floats (`ndarray.tolist()`), checked as `_start`
+    checks them (the same error for a non-finite one) without its conversions."""
+    if len(state) == 9 and all(map(math.isfinite, state)):
+        return tuple(state)
+    return _start(state[:3], state[3:6], state[6:])
+
+
+def crossing_floats(start: tuple[float, ...], model: BallModel, plane_y: float, direction: int = -1,
+                    max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True
+                    ) -> tuple[float, tuple[float, ...], tuple[float, ...], np.ndarray] | None:
+    """`plane_crossing` from the 9 checked floats of a start state (`_start`, `start_floats`), as the kernel
+    gives it: (time, state (6 floats), spin (3 floats), bounce rows (time, position, velocity before, velocity
+    after)), or None; no arrays or `Bounce`s made (the ball filter predicts the crossings of many planes a frame)."""
     _check_step(dt)
     if direction not in (-1, 1):
         raise ValueError(f"direction must be -1 or +1, got {direction!r}")
     if not max_time >= 0:
         raise ValueError(f"max_time must be non-negative, got {max_time!r}")
-    found, t, s, w, rows = kernels.crossing(*_start(pos, vel, spin), float(plane_y), int(direction),
-                                            float(max_time), float(dt), bool(bounce), _model_constants(model))
-    if not found:
-        return None
-    bounces = _bounces(rows)
-    return PlaneCrossing(t, np.array(s[:3]), np.array(s[3:]), np.array(w), len(bounces), bounces)
+    found, t, s, w, rows = kernels.crossing(*start, float(plane_y), int(direction), float(max_time), float(dt),
+                                            bool(bounce), _model_constants(model))
+    return (t, s, w, rows) if found else None
 
 
 def from_config(cfg: Config | Belief) -> BallModel:

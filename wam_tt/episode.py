@@ -141,7 +141,9 @@ def scenario_scene(cfg: Config, scenario: str) -> scene_mod.Scene:
     return scene_for(cfg)
 
 
-@functools.lru_cache(maxsize=4)
+# room for a strike library (eight demonstrations by default) and the demonstration beside it: with fewer, the
+# trials of a batch read every file again in turn (~10 ms a trial)
+@functools.lru_cache(maxsize=32)
 def load_demonstration(path: str, robot_model: str, key: str = "strategy.demonstration"
                        ) -> demonstration.Demonstration:
     p = Path(path)

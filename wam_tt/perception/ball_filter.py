@@ -599,15 +599,17 @@ class BallFilter:
         if until is not None:
             steps = math.ceil(max(until - self.time, 0.0) / ballistics.DEFAULT_DT) + 2
             max_time = min(max_time, steps * ballistics.DEFAULT_DT)
-        xl = self.kf.x.ravel().tolist()
-        c = ballistics.plane_crossing(xl[:3], xl[3:6], xl[6:], self.model, plane_y, direction, max_time=max_time)
-        if c is None:
+        # the kernel's floats as they come: the planner asks for a dozen planes a frame
+        found = ballistics.crossing_floats(ballistics.start_floats(self.kf.x.ravel().tolist()), self.model, plane_y,
+                                           direction, max_time=max_time)
+        if found is None:
             return None
-        tt = c.time
-        vx, vy, vz = c.velocity.tolist()
-        bounce_y = tuple(float(b.position[1]) for b in c.bounces)
+        tt, state, _, rows = found
+        position, velocity = np.array(state[:3]), np.array(state[3:])
+        vx, vy, vz = state[3:]
+        bounce_y = tuple(row[2] for row in rows.tolist())   # each bounce row: time, position, ...
         if vy == 0.0:  # not a real crossing; numpy gives the inf/nan figures that plain floats cannot
-            return self._crossing_numpy(c, bounce_y)
+            return self._crossing_numpy(tt, position, velocity, bounce_y)
         # cov = Φ P Φᵀ, Φ = [I, tt I]: the position covariance after tt of constant velocity
         (p0, p1, p2, p3, p4, p5) = self.kf.P[:6, :6].tolist()
         c00 = (p0[0] + tt * p3[0]) + tt * (p0[3] + tt * p3[3])
@@ -626,17 +628,17 @@ class BallFilter:
         t20, t21, t22 = c20 - rz * c10, c21 - rz * c11, c22 - rz * c12
         pos_cov = np.array(((t00 - rx * t01, 0.0, t02 - rz * t01), (0.0, 0.0, 0.0), (t20 - rx * t21, 0.0, t22 - rz * t21)))
         q = -1.0 / vy
-        return CrossingPrediction(self.time + tt, c.position, c.velocity, math.sqrt(max(q * c11 * q, 0.0)),
-                                  pos_cov, c.n_bounces, bounce_y)
+        return CrossingPrediction(self.time + tt, position, velocity, math.sqrt(max(q * c11 * q, 0.0)),
+                                  pos_cov, len(bounce_y), bounce_y)
 
-    def _crossing_numpy(self, c: ballistics.PlaneCrossing, bounce_y: tuple[float, ...]) -> CrossingPrediction:
+    def _crossing_numpy(self, tt: float, position: np.ndarray, velocity: np.ndarray, bounce_y: tuple[float, ...]
+                        ) -> CrossingPrediction:
         """The same figures in numpy (inf/nan for a crossing with v_y = 0, which the float path cannot divide)."""
-        tt = c.time
         phi = np.hstack([np.eye(3), tt * np.eye(3)])
         cov = phi @ self.kf.P[:6, :6] @ phi.T
-        v = c.velocity
+        v = velocity
         proj = np.eye(3) - np.outer(v, [0.0, 1.0, 0.0]) / v[1]
         time_row = np.array([0.0, -1.0 / v[1], 0.0])
-        return CrossingPrediction(self.time + tt, c.position, c.velocity,
+        return CrossingPrediction(self.time + tt, position, velocity,
                                   math.sqrt(max(float(time_row @ cov @ time_row), 0.0)),
-                                  proj @ cov @ proj.T, c.n_bounces, bounce_y)
+                                  proj @ cov @ proj.T, len(bounce_y), bounce_y)
