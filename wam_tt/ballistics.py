@@ -34,6 +34,8 @@ import numpy as np
 from wam_tt import flight_kernels as kernels
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from wam_tt.belief import Belief
     from wam_tt.config import Config
 
@@ -396,6 +398,24 @@ def propagate_state(pos, vel, spin, duration: float, model: BallModel, dt: float
     """Like ``propagate`` but only the final (pos, vel, spin) and the bounces: the filter's predict step."""
     s, bounces = _propagate_floats(pos, vel, spin, duration, model, dt, bounce)
     return np.array(s[:3]), np.array(s[3:6]), np.array(s[6:]), bounces
+
+
+def landing_function(pos, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT
+                     ) -> Callable[[np.ndarray], np.ndarray]:
+    """v ↦ the position after ``duration`` of flight without bounces from ``pos`` at velocity v with spin ``spin``
+    (``propagate_state(pos, v, spin, duration, model, dt, bounce=False)[0]``, the same floats), with pos, spin,
+    the model and the step checked and converted once: a shooting method lands dozens of velocities from them."""
+    _check_step(dt)
+    if not duration >= 0:
+        raise ValueError(f"duration must be non-negative, got {duration!r}")
+    p, w = _floats3(pos, "pos"), _floats3(spin, "spin")
+    duration, dt, consts = float(duration), float(dt), _model_constants(model)
+    final = kernels.propagate_final
+
+    def position(vel) -> np.ndarray:
+        return np.array(final(*p, *_floats3(vel, "vel"), *w, duration, dt, False, consts)[0][:3])
+
+    return position
 
 
 def _propagate_floats(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,

@@ -380,12 +380,14 @@ class BallFilter:
             self._q_last = (dt, cached)
             return cached
         q = self.cfg.process_noise**2
-        out = np.zeros((9, 9))
-        for i in range(3):
-            out[i, i], out[i + 3, i + 3] = q * dt**3 / 3, q * dt
-            out[i, i + 3] = out[i + 3, i] = q * dt**2 / 2
-        spin_q = _SPIN_DRIFT**2 * dt if self.cfg.spin_prior > 0 else 0.0
-        out[6:, 6:] = np.eye(3) * spin_q
+        # written out as one array (the stamps' jitter makes almost every dt new, so this runs most frames)
+        pp, pv, vv = q * dt**3 / 3, q * dt**2 / 2, q * dt
+        ww = _SPIN_DRIFT**2 * dt if self.cfg.spin_prior > 0 else 0.0
+        out = np.array(((pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0, 0.0),
+                        (0.0, 0.0, pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0), (pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, 0.0),
+                        (0.0, pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0),
+                        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww, 0.0),
+                        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww)))
         if len(self._q_cache) < 64:
             self._q_cache[key] = out
         return out

@@ -18,8 +18,10 @@ from wam_tt.robot.model import RobotModel
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.cross costs ~15 us on 3-vectors; this is the hot loop of the online re-targeting
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    # np.cross costs ~15 us on 3-vectors, and indexing numpy scalars a third of that; this is the hot loop of the
+    # online re-targeting. Python floats multiply and subtract as numpy's float64 do (IEEE): the same numbers
+    (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 @dataclass
@@ -83,7 +85,7 @@ class RacketIK:
                 return IKResult(q, pos_err, ang_err, it, True)
             # spin about the normal does not matter: drop it by projecting the angular rows
             task = jac.copy()
-            task[3:] -= np.outer(n, n @ jac[3:])
+            task[3:] -= n[:, None] * (n @ jac[3:])   # np.outer's products, without its Python-level wrapper
             rhs = np.empty((6, 2))
             rhs[:3, 0], rhs[3:, 0] = e_p, e_n
             z = self.nullspace_gain * (self.preferred - q)
@@ -110,7 +112,7 @@ class RacketIK:
         _, rot, jac = self.model.racket_pose_and_jacobian(q)
         n = rot[:, 2]
         task = jac.copy()
-        task[3:] -= np.outer(n, n @ jac[3:])
+        task[3:] -= n[:, None] * (n @ jac[3:])
         twist = np.zeros(6)
         twist[:3] = racket_velocity
         if racket_angular_velocity is not None:

@@ -62,11 +62,6 @@ class HittingPlan:
     spread: float = 0.0         # std of the predicted hitting point it was made from [m]
 
 
-def _landing(start, vel, spin, flight_time, model) -> np.ndarray:
-    # the plain-float integrator: four of these cost less than one small vectorised numpy batch
-    return ballistics.propagate_state(start, vel, spin, flight_time, model, bounce=False)[0]
-
-
 def outgoing_velocity(start: np.ndarray, target_xy: np.ndarray, flight_time: float, spin: np.ndarray,
                       model: ballistics.BallModel, guess: np.ndarray | None = None,
                       iterations: int = 8) -> np.ndarray | None:
@@ -80,8 +75,10 @@ def outgoing_velocity(start: np.ndarray, target_xy: np.ndarray, flight_time: flo
         guess = (goal - start) / flight_time + np.array([0.0, 0.0, 0.5 * model.effective_gravity * flight_time])
     v = np.array(guess, dtype=float)
     eps = 1e-4
+    # the plain-float integrator: four of these cost less than one small vectorised numpy batch
+    landing = ballistics.landing_function(start, spin, flight_time, model)
     for _ in range(iterations):
-        end = _landing(start, v, spin, flight_time, model)
+        end = landing(v)
         err = goal - end
         if err @ err < 1e-6:
             return v
@@ -89,9 +86,9 @@ def outgoing_velocity(start: np.ndarray, target_xy: np.ndarray, flight_time: flo
         for k in range(3):
             dv = v.copy()
             dv[k] += eps
-            jac[:, k] = (_landing(start, dv, spin, flight_time, model) - end) / eps
+            jac[:, k] = (landing(dv) - end) / eps
         v = v + np.linalg.solve(jac, err)
-    err = goal - _landing(start, v, spin, flight_time, model)
+    err = goal - landing(v)
     return v if err @ err < 1e-6 else None
 
 
