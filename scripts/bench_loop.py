@@ -14,8 +14,12 @@ a batch of trials (numba installed), or with `--kernels python` as in a process'
    ratio of 1 to 2 is the figure (target: the loop within 4x bare physics, goal 3x), the median over the pairs,
    from the process's CPU time (what the loop itself costs, whatever else runs on a shared machine) and from wall
    time (the same on a quiet machine).
-3. One more pass with timers wrapped around each part (physics, cameras, perception, planner, primitive and
-   supervisor, control, judge): the share of each. The wrappers cost a little themselves; pass 1 is the figure.
+3. One more pass with timers wrapped around each part: the world's (physics, cameras, judge), the brain's inside
+   its tick (perception, plane prediction, racket check, planner, hitting-point cost, strike gating, supervisor
+   and primitive, control) and what is left of the tick (the hitting-point choice's rules, the stages, the
+   logs), the trial's setup (world, brain, strike library, the drawn truth), and what is left of the trial: the
+   loop itself (encoders, motor commands, ground truth, the frames in flight). The share of each; the wrappers
+   cost a little themselves, pass 1 is the figure.
 """
 
 from __future__ import annotations
@@ -40,25 +44,38 @@ from wam_tt.config import PROFILES, load
 from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.perception import Tracker
 from wam_tt.robot.control import InverseDynamicsController
+from wam_tt.strategy.brain import Brain
 from wam_tt.strategy.hitting import HittingPlanner
+from wam_tt.strategy.hitting_point import HitCost, StrikeSelector
 from wam_tt.strategy.supervisor import Supervisor
 from wam_tt.world import truth as world_truth
 from wam_tt.world.cameras import CameraRig
 from wam_tt.world.judge import Judge
 from wam_tt.world.sim import World
 
-PARTS = {
+# Each part: the (owner, function) pairs timed for it. No part calls another's functions, so their times add up.
+WORLD_PARTS = {
     # the trial loop calls mj_step itself (one Python call per physics step, not World.step's two)
-    "physics": (mujoco, "mj_step"),
-    "cameras": (CameraRig, "capture"),
-    "perception: triangulate + filter": (Tracker, "process"),
-    "perception: plane prediction": (Tracker, "predict_crossing"),
-    "perception: racket check": (Tracker, "racket_contact"),
-    "planner (incl. IK)": (HittingPlanner, "plan"),
-    "supervisor + primitive": (Supervisor, "desired"),
-    "control (inverse dynamics)": (InverseDynamicsController, "torque"),
-    "judge": (Judge, "observe"),
+    "physics": [(mujoco, "mj_step")],
+    "cameras": [(CameraRig, "capture")],
+    "judge": [(Judge, "observe")],
 }
+#: the parts the brain's tick calls (Brain.tick's own time less theirs is "the rest of its tick")
+BRAIN_PARTS = {
+    "perception: triangulate + filter": [(Tracker, "process")],
+    "perception: plane prediction": [(Tracker, "predict_crossing")],
+    "perception: racket check": [(Tracker, "racket_contact")],
+    "planner (incl. IK)": [(HittingPlanner, "plan")],
+    "hitting-point cost": [(HitCost, "__call__")],
+    "strike gating": [(StrikeSelector, "weights")],
+    "supervisor + primitive": [(Supervisor, "desired")],
+    "control (inverse dynamics)": [(InverseDynamicsController, "torque")],
+}
+SETUP = "trial setup (world, brain, library, truth)"
+SETUP_PARTS = {SETUP: [(World, "__init__"), (Brain, "__init__"), (episode, "strike_library"), (world_truth, "draw")]}
+TICK = (Brain, "tick")
+BRAIN_REST = "brain: rest of its tick (choice rules, stages)"
+LOOP_REST = "the loop itself (encoders, ground truth, frames)"
 
 
 @contextmanager
@@ -74,24 +91,38 @@ def full_length():
 
 @contextmanager
 def timed_parts(totals: dict):
+    """Every function of every part, and the brain's tick (under the key TICK), wrapped in a timer that adds its
+    wall time to `totals[part]`."""
     originals = {}
-    for name, (cls, method) in PARTS.items():
-        fn = getattr(cls, method)
-        originals[(cls, method)] = fn
+    parts = {**WORLD_PARTS, **BRAIN_PARTS, **SETUP_PARTS, TICK: [TICK]}
+    for name, functions in parts.items():
+        for owner, attribute in functions:
+            fn = getattr(owner, attribute)
+            originals[(owner, attribute)] = fn
 
-        def wrapper(*args, _fn=fn, _name=name, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return _fn(*args, **kwargs)
-            finally:
-                totals[_name] += time.perf_counter() - t0
+            def wrapper(*args, _fn=fn, _name=name, **kwargs):
+                t0 = time.perf_counter()
+                try:
+                    return _fn(*args, **kwargs)
+                finally:
+                    totals[_name] += time.perf_counter() - t0
 
-        setattr(cls, method, wrapper)
+            setattr(owner, attribute, wrapper)
     try:
         yield
     finally:
-        for (cls, method), fn in originals.items():
-            setattr(cls, method, fn)
+        for (owner, attribute), fn in originals.items():
+            setattr(owner, attribute, fn)
+
+
+def where_the_time_goes(totals: dict, wall: float) -> list[tuple[str, float]]:
+    """(part, seconds) of the timed pass, largest first: the timed parts, the rest of the brain's tick and the
+    rest of the trial (`wall` less everything timed)."""
+    brain = {name: totals[name] for name in BRAIN_PARTS}
+    rows = {**{name: totals[name] for name in WORLD_PARTS}, **brain, SETUP: totals[SETUP],
+            BRAIN_REST: totals[TICK] - sum(brain.values())}
+    rows[LOOP_REST] = wall - totals[TICK] - sum(totals[name] for name in (*WORLD_PARTS, SETUP))
+    return sorted(rows.items(), key=lambda kv: -kv[1])
 
 
 def run_trials(cfg, n: int) -> tuple[float, float]:
@@ -165,10 +196,9 @@ def main() -> None:
     print(f"  the loop costs {median['cpu']:.2f}x bare physics (median of the pairs, process CPU time; "
           f"{ratio['cpu'][0]:.2f}-{ratio['cpu'][-1]:.2f}; wall {median['wall']:.2f}x)   (target <= 4x, goal 3x)")
     print("where the time goes (timed pass, wall; shares of its wall time):")
-    other = wall_timed - sum(totals.values())
-    rows = sorted(totals.items(), key=lambda kv: -kv[1]) + [("the rest (loop, logging, ground truth)", other)]
+    rows = where_the_time_goes(totals, wall_timed)
     for name, seconds in rows:
-        print(f"  {name:40s} {seconds / sim_timed * 1e3:7.1f} ms/s  {100 * seconds / wall_timed:5.1f} %")
+        print(f"  {name:48s} {seconds / sim_timed * 1e3:7.1f} ms/s  {100 * seconds / wall_timed:5.1f} %")
     if args.json:
         print(json.dumps({"kernels": kernels, "cpu_ms_per_sim_s": total["cpu"] / sim * 1e3, "ms_per_sim_s": total["wall"] / sim * 1e3,
                           "bare_cpu_ms_per_sim_s": total["bare_cpu"] / sim * 1e3,

@@ -330,10 +330,9 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
                 truth_t[steps_done] = now
                 truth_pos[steps_done] = ball_now
                 steps_done += 1
-                n_events = len(judge.events)
-                judge.observe(model, data, now)
-                if len(judge.events) > n_events:
-                    metrics.on_events(judge.events[n_events:], world, brain)
+                began = judge.observe(model, data, now)
+                if began:
+                    metrics.on_events(judge.events[-began:], world, brain)
                 if now >= next_capture - 1e-9:
                     # the rays must see the arm where it is now, not before the step
                     mujoco.mj_kinematics(model, data)

@@ -103,10 +103,11 @@ class Judge(Referee):
         self._force = np.zeros(6)
         self._touching: set[str] = set()
 
-    def observe(self, model: mujoco.MjModel, data: mujoco.MjData, time: float) -> None:
+    def observe(self, model: mujoco.MjModel, data: mujoco.MjData, time: float) -> int:
+        """Look at this step's contacts; returns how many events began (the last that many of `events`)."""
         ncon = data.ncon
         if not ncon and not self._touching:
-            return   # the common case: the ball in flight, nothing to do
+            return 0   # the common case: the ball in flight, nothing to do
         touching = set()
         if ncon:
             geoms = data.contact.geom[:ncon]
@@ -121,7 +122,9 @@ class Judge(Referee):
                 if self._force[0] > 0.0:
                     touching.add(kind)
         ball_pos = data.xpos[self.scene.ball_body]   # consistent with the contacts found in this step
-        for kind in touching - self._touching:   # a new touch begins
+        began = touching - self._touching   # a new touch begins
+        for kind in began:
             vel = data.qvel[self.scene.ball_dof:self.scene.ball_dof + 3]
             self.on_event(Event(time, kind, tuple(ball_pos.tolist()), tuple(vel.tolist())))
         self._touching = touching
+        return len(began)
