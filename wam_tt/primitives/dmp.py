@@ -31,6 +31,8 @@ _SERIES_TERMS = 20
 _SERIES_RADIUS = 1.0
 _COEFS = [(1.0 / math.factorial(n), 1.0 / (math.factorial(n) * (n + 1)), 1.0 / (math.factorial(n) * (n + 2)))
           for n in range(_SERIES_TERMS)]
+# the same, each term's three as a (3, 1, 1) column (DMP._build_step_table)
+_COEF_COLUMNS = [np.array(c).reshape(3, 1, 1) for c in _COEFS]
 
 
 def _series_matrices(a, b, h):
@@ -460,13 +462,17 @@ class DMP:
         def shift(poly):
             return np.concatenate([[0.0], poly[:-1]])
 
-        u, w = np.zeros(size), np.zeros(size)
-        u[0] = 1.0
-        acc = np.zeros((6, size))
-        for ce, cj, ck in _COEFS:
-            acc += np.outer([ce, ce, cj, cj, ck, ck], np.ones(size)) * np.stack([u, w] * 3)
-            u, w = -k * h * h * shift(w), u - d * h * shift(w)
-        e0, e1, j0, j1, k0, k1 = acc
+        # the series of `_series_matrices` on polynomials: (u, w) one (2, size) array, the six sums one (3, 2, size)
+        # (e, j, k times u and w), each term one product (the same products as term by term)
+        uw = np.zeros((2, size))
+        uw[0, 0] = 1.0
+        acc = np.zeros((3, 2, size))
+        sw = np.zeros(size)
+        for coefs in _COEF_COLUMNS:
+            acc += coefs * uw
+            sw[1:] = uw[1, :-1]   # shift(w)
+            uw = np.stack([-k * h * h * sw, uw[0] - d * h * sw])
+        e0, e1, j0, j1, k0, k1 = acc.reshape(6, size)
         rows = np.stack([
             e0, h * e1, h * h * k1, h * h * (j1 - k1),
             -h * k * shift(e1), e0 - h * d * shift(e1), h * (k0 - h * d * shift(k1)),
