@@ -519,6 +519,42 @@ def test_plane_crossing_fast_path_is_bit_identical_to_the_step_loop():
     assert n_bounced > 20 and n_none > 20
 
 
+def test_the_float_crossing_is_the_vacuum_closed_form_and_plane_crossing_itself():
+    """`crossing_floats` (the ball filter's path) from the 9 floats of a state: in vacuum the crossing of y = -0.5
+    is where the parabola puts it; with drag, spin and a bounce, the very floats of `plane_crossing`."""
+    p0, v0 = [0.1, 1.0, 1.2], [0.3, -5.0, 1.0]
+    t, s, w, rows = bl.crossing_floats(bl.start_floats([*p0, *v0, 0.0, 0.0, 0.0]), VACUUM, -0.5, bounce=False)
+    assert t == pytest.approx(1.5 / 5.0, abs=1e-9)
+    pos, vel = vacuum_state(p0, v0, 1.5 / 5.0)
+    assert np.allclose(s[:3], pos, atol=1e-9) and np.allclose(s[3:], vel, atol=1e-9)
+    assert w == (0.0, 0.0, 0.0) and len(rows) == 0
+    spin = [-20.0, 35.0, 5.0]
+    ref = bl.plane_crossing(p0, [0.3, -5.0, -1.0], spin, MODEL, -1.6)
+    t, s, w, rows = bl.crossing_floats(bl.start_floats([*p0, 0.3, -5.0, -1.0, *spin]), MODEL, -1.6)
+    assert ref.n_bounces == len(rows) == 2   # one on each half
+    assert (t, list(s), list(w)) == (ref.time, [*ref.position.tolist(), *ref.velocity.tolist()], ref.spin.tolist())
+    assert bl.crossing_floats(bl.start_floats([*p0, *v0, 0.0, 0.0, 0.0]), MODEL, 3.0) is None   # behind it
+
+
+def test_a_non_finite_start_is_refused_naming_the_vector():
+    with pytest.raises(ValueError, match="vel must be finite"):
+        bl.start_floats([0.0, 1.0, 1.0, 0.0, math.nan, 0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="spin must be 3 numbers"):
+        bl.start_floats([0.0] * 8)
+
+
+def test_the_landing_function_is_the_vacuum_closed_form_and_propagate_state_itself():
+    p0, w0 = [0.0, -1.7, 1.0], [30.0, -10.0, 4.0]
+    vacuum = bl.landing_function(p0, [0.0, 0.0, 0.0], 0.45, VACUUM)
+    assert np.allclose(vacuum(np.array([0.2, 5.0, 1.5])), vacuum_state(p0, [0.2, 5.0, 1.5], 0.45)[0], atol=1e-12)
+    landing = bl.landing_function(p0, w0, 0.45, MODEL)
+    rng = np.random.default_rng(3)
+    for vel in rng.uniform([-1.0, 3.0, -1.0], [1.0, 8.0, 3.0], (50, 3)):
+        assert landing(vel).tolist() == bl.propagate_state(p0, vel, w0, 0.45, MODEL, bounce=False)[0].tolist()
+    with pytest.raises(ValueError, match="vel must be finite"):
+        landing(np.array([0.0, np.inf, 0.0]))
+
+
 def test_off_table_shortcut_agrees_with_locating_the_contact():
     """`_off_table_throughout` only answers "no bounce" when locating the contact would find it beside the table."""
     rng = np.random.default_rng(9)

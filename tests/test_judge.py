@@ -36,7 +36,10 @@ def _shot(rig, vel, duration=2.0):
         tau = controller.torque(q, qd, hold, zeros, zeros)
         for _ in range(2):
             world.step(tau)
-            judge.observe(world.model, world.data, world.time)
+            began = judge.observe(world.model, world.data, world.time)
+            # what observe says began is what it added, stamped with this step's time
+            assert all(e.time == world.time for e in judge.events[len(judge.events) - began:])
+            assert all(e.time < world.time for e in judge.events[:len(judge.events) - began])
         if judge.decided:
             break
     return judge.verdict()

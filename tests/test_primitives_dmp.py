@@ -266,6 +266,26 @@ def test_step_and_rollout_agree(form):
     assert np.abs(ys - Y)[upto].max() < 1e-9
 
 
+@pytest.mark.parametrize("form", FORMULATIONS)
+def test_the_online_step_matrix_is_the_exact_transition_of_the_frozen_system(form):
+    """`step` evaluates its per-step matrix as polynomials in the mean spring factor c̄ (built once per dt and
+    duration); at every c̄ it must be the exact transition of ÿ = -c̄ (k y + d ẏ) + u with a first-order hold on
+    u: the exponential of the augmented (y, ẏ, u, u̇) system, taken here by scipy's expm."""
+    import scipy.linalg
+
+    dmp = DMP(2, formulation=form, n_weights=10)
+    dmp.configure(duration=0.37)
+    h, k, d = 2e-3, dmp.alpha_y * dmp.beta_y / 0.37**2, dmp.alpha_y / 0.37
+    for cbar in (1e-6, 0.03, 0.4, 0.97, 1.0):
+        g = dmp._step_matrix(h, cbar)
+        aug = np.zeros((4, 4))
+        aug[0, 1], aug[1, 0], aug[1, 1], aug[1, 2], aug[2, 3] = h, -cbar * k * h, -cbar * d * h, h, h
+        e = scipy.linalg.expm(aug)
+        g1 = e[:2, 3] / h
+        exact = np.column_stack([e[:2, :2], e[:2, 2] - g1, g1])   # (y', ẏ') from (y, ẏ, u, u')
+        assert np.allclose(g[:2], exact, rtol=1e-11, atol=1e-14)
+
+
 def test_seven_dofs_are_seven_independent_primitives_on_one_phase():
     rng = np.random.default_rng(2)
     W = rng.normal(0, 30, (7, 25))
