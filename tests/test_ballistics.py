@@ -463,7 +463,8 @@ def _kernel_cases() -> list:
         found, t, s, w, rows = fk.crossing(*map(float, start), -2.2 if i % 2 else 0.3, -1 if i % 2 else 1, 1.5,
                                            0.04, True, m)
         final, rows2 = fk.propagate_final(*map(float, start), 0.9, 0.02, True, m)
-        out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist()])
+        frames = fk.positions_at(*map(float, start), 0.1, 0.1 + np.cumsum(rng.uniform(0.004, 0.006, 30)), 0.02, m)
+        out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist(), frames.tolist()])
     return out
 
 
@@ -553,6 +554,26 @@ def test_the_landing_function_is_the_vacuum_closed_form_and_propagate_state_itse
         assert landing(vel).tolist() == bl.propagate_state(p0, vel, w0, 0.45, MODEL, bounce=False)[0].tolist()
     with pytest.raises(ValueError, match="vel must be finite"):
         landing(np.array([0.0, np.inf, 0.0]))
+
+
+def test_positions_frame_to_frame_are_the_parabola_and_the_step_by_step_propagation():
+    """One kernel call for a filter's frame-to-frame prediction: in vacuum the parabola at every time; with drag,
+    spin and a bounce the very floats of `propagate_state` from each time to the next; a gap that runs backwards
+    is refused as `propagate_state` refuses it."""
+    times = 0.3 + np.cumsum(np.full(40, 0.005) + np.linspace(0.0, 1e-3, 40))   # jittered frames
+    p0, v0 = [0.1, 1.0, 1.2], [0.2, -4.0, 0.5]
+    vacuum = bl.positions_frame_to_frame(p0, v0, [0.0, 0.0, 0.0], 0.3, times, VACUUM, 0.02)
+    assert np.allclose(vacuum, [vacuum_state(p0, v0, t - 0.3)[0] for t in times], atol=1e-9)
+    spin = [30.0, -20.0, 5.0]
+    got = bl.positions_frame_to_frame(p0, [0.2, -4.0, -2.0], spin, 0.3, times, MODEL, 0.02)
+    s, t, expected, bounces = (p0, [0.2, -4.0, -2.0], spin), 0.3, [], 0
+    for ti in times:
+        p, v, w, b = bl.propagate_state(*s, ti - t, MODEL, dt=min(max(ti - t, 1e-6), 0.02))
+        s, t, bounces = (p, v, w), ti, bounces + len(b)
+        expected.append(p.tolist())
+    assert bounces == 1 and got.tolist() == expected
+    with pytest.raises(ValueError, match="duration must be non-negative"):
+        bl.positions_frame_to_frame(p0, v0, spin, 0.3, times[::-1], MODEL, 0.02)
 
 
 def test_off_table_shortcut_agrees_with_locating_the_contact():

@@ -430,6 +430,27 @@ def _propagate_floats(pos, vel, spin, duration: float, model: BallModel, dt: flo
     return s, (_bounces(rows) if len(rows) else [])
 
 
+def positions_frame_to_frame(pos, vel, spin, t0: float, times, model: BallModel, max_step: float) -> np.ndarray:
+    """Positions (len(times), 3) at the increasing ``times`` of the ball with state (pos, vel, spin) at ``t0``, each
+    from the state at the time before by ``propagate_state`` over the gap in steps of at most ``max_step`` (and at
+    least 1 µs), bounces included: what a filter predicting frame to frame predicts, in one kernel call. The same
+    floats as those propagations one by one, which run instead where a gap is negative or a state is not finite
+    (and refuse them as ``propagate_state`` does)."""
+    times = np.asarray(times, dtype=float)
+    if len(times) and np.isfinite(times).all() and times[0] >= t0 and np.all(times[1:] >= times[:-1]):
+        out = kernels.positions_at(*_start(pos, vel, spin), float(t0), times, float(max_step),
+                                   _model_constants(model))
+        if np.isfinite(out).all():
+            return out
+    out = np.empty((len(times), 3))
+    s, t = (*pos, *vel, *spin), t0
+    for i, ti in enumerate(times.tolist()):
+        s, _ = _propagate_floats(s[:3], s[3:6], s[6:], ti - t, model, dt=min(max(ti - t, 1e-6), max_step))
+        out[i] = s[:3]
+        t = ti
+    return out
+
+
 def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: int = -1,
                    max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True) -> PlaneCrossing | None:
     """First crossing of the plane y = ``plane_y`` moving in ``direction`` (−1: toward the robot, +1: away).

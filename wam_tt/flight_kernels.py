@@ -246,6 +246,23 @@ def propagate_final(x, y, z, vx, vy, vz, wx, wy, wz, duration, dt, bounce, m):
 
 
 @jit
+def positions_at(x, y, z, vx, vy, vz, wx, wy, wz, t0, times, max_step, m):
+    """Positions (len(times), 3) at each of ``times`` of the ball with state (p, v, ω) at t0, each from the state at
+    the time before by `propagate_final` over the gap, in steps of at most max_step (and at least 1 µs), table
+    bounces included."""
+    out = np.empty((len(times), 3))
+    s = (x, y, z, vx, vy, vz, wx, wy, wz)
+    t = t0
+    for i in range(len(times)):
+        gap = times[i] - t
+        s, _ = propagate_final(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], gap,
+                               min(max(gap, 1e-6), max_step), True, m)
+        out[i, 0], out[i, 1], out[i, 2] = s[0], s[1], s[2]
+        t = times[i]
+    return out
+
+
+@jit
 def propagate_grid(x, y, z, vx, vy, vz, wx, wy, wz, duration, dt, bounce, m):
     """States (n + 1, 6) and spins (n + 1, 3) on the grid of ``duration`` in n equal steps of at most dt, and
     the bounce rows."""

@@ -50,6 +50,7 @@ if TYPE_CHECKING:
 _H = np.hstack([np.eye(3), np.zeros((3, 6))])
 _I9 = np.eye(9)
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md); a little slack for the model
+_FRAME_STEP = 0.02  # [s] the longest RK4 step of the prediction from one frame to the next
 
 # Learning the table's friction from a tracked bounce (fit_friction, BallFilter._learn_bounce). A ball's friction on a table top is 0.1-0.3
 # (reference ball.md): the believed value is good to about ±0.1, and an estimate outside 0.03-0.6 is not a table.
@@ -129,7 +130,7 @@ def _kalman_update(kf: KalmanFilter, z: np.ndarray, r: np.ndarray, s: np.ndarray
 def _propagate_frame(xl: list[float], dt: float, model: ballistics.BallModel) -> tuple[tuple[float, ...], list]:
     """The filter's prediction over dt (one frame, normally) from the 9 floats (p, v, ω): one RK4 step up to 20 ms,
     table bounces included; the state as 9 floats and the bounces."""
-    return ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, model, dt=min(max(dt, 1e-6), 0.02))
+    return ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, model, dt=min(max(dt, 1e-6), _FRAME_STEP))
 
 
 @jit
@@ -206,15 +207,10 @@ class _BounceWatch:
 
 
 def _predicted_positions(x: np.ndarray, t0: float, times: list[float], model: ballistics.BallModel) -> np.ndarray:
-    """Positions at `times` of the ball that has state x (p, v, ω) at t0, frame to frame as the filter predicts."""
-    s = x.tolist()
-    out = np.empty((len(times), 3))
-    t = t0
-    for i, ti in enumerate(times):
-        s, _ = _propagate_frame(s, ti - t, model)
-        out[i] = s[:3]
-        t = ti
-    return out
+    """Positions at `times` of the ball that has state x (p, v, ω) at t0, frame to frame as the filter predicts
+    (`_propagate_frame` from each frame to the next)."""
+    xl = x.tolist()
+    return ballistics.positions_frame_to_frame(xl[:3], xl[3:6], xl[6:], t0, times, model, _FRAME_STEP)
 
 
 def fit_friction(watch: _BounceWatch, model: ballistics.BallModel) -> tuple[float, float]:
