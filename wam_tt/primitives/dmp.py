@@ -107,7 +107,7 @@ def _vector(value, n: int, name: str) -> np.ndarray:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
         raise ValueError(f"{name} must be a scalar or have shape ({n},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():   # the method: np.all costs a Python-level dispatch more
         raise ValueError(f"{name} must be finite")
     return arr.copy()
 
@@ -133,7 +133,7 @@ def _time_grid(t, name: str = "t", min_len: int = 1) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < min_len:
         raise ValueError(f"{name} must be a 1-D array of at least {min_len} sample times, got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
+    if not np.isfinite(t).all():
         raise ValueError(f"{name} contains NaN or infinite values")
     if t.size > 1 and np.any(np.diff(t) <= 0):
         raise ValueError(f"{name} must be strictly increasing")
