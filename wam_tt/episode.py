@@ -312,7 +312,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     t = 0.0
     try:
         for _ in range(n_ticks):
-            t = world.time
+            t = data.time
             q, qd = world.encoders()
             tau = brain.tick(t, q, qd, frames_in_flight.pop_ready(t), keep_log=keep_episode)
             # the encoders' readings are kept always (two list appends): the joint peaks come from them at the end;

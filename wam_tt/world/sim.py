@@ -29,6 +29,9 @@ class SimulationError(RuntimeError):
 
 _BADQACC, _BADQPOS, _BADQVEL = (int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                                                    mujoco.mjtWarning.mjWARN_BADQVEL))
+# the three are neighbours in MuJoCo's warning list: one slice of the counters holds them
+_BAD_STATE = slice(min(_BADQACC, _BADQPOS, _BADQVEL), max(_BADQACC, _BADQPOS, _BADQVEL) + 1)
+assert _BAD_STATE.stop - _BAD_STATE.start == 3
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
@@ -60,11 +63,15 @@ class World:
         # the encoders and motors are read and written at the control rate
         self._arm_q, self._arm_v, self._arm_u = (_as_slice(s.arm_qpos), _as_slice(s.arm_dof),
                                                  _as_slice(s.arm_actuators))
+        # the arm's angles and velocities as live views of qpos and qvel where they are consecutive (the scene's
+        # arm), else read through the indices: the encoders are read every control period
+        self._arm_qpos = self.data.qpos[self._arm_q] if isinstance(self._arm_q, slice) else None
+        self._arm_qvel = self.data.qvel[self._arm_v] if isinstance(self._arm_v, slice) else None
         #: the true ball centre, a live view into MuJoCo's qpos (ground truth: the world's side only). The trial
         #: loop copies it every physics step, where a method call and a fresh array per step would cost more.
         self.ball_position_view = self.data.qpos[self._bq][:3]
-        # live views of MuJoCo's warning counters and accelerations, read after every control period
-        self._warning_counts = self.data.warning.number
+        # live views of MuJoCo's bad-state warning counters and accelerations, read after every control period
+        self._bad_state_counts = self.data.warning.number[_BAD_STATE]
         self._qacc = self.data.qacc
         self._zeros = np.zeros(self.model.nv)   # qacc · 0 is 0 while every qacc is finite, NaN otherwise
         self.truth = Truth()
@@ -152,22 +159,22 @@ class World:
 
     def check_stable(self) -> None:
         """Raise SimulationError if MuJoCo warned of bad accelerations or states (call once in a while)."""
-        counts = self._warning_counts
-        if counts[_BADQACC] or counts[_BADQPOS] or counts[_BADQVEL] or not math.isfinite(self._qacc @ self._zeros):
+        if self._bad_state_counts.any() or not math.isfinite(self._qacc @ self._zeros):
             raise SimulationError(f"simulation unstable at t = {self.data.time:.4f} s")
 
     def encoders(self) -> tuple[np.ndarray, np.ndarray | None]:
         """The arm's joint angles and velocities as its encoders give them: exact, or (the `encoders` source)
         angles rounded to whole counts and no velocity (None), which the brain must make itself."""
         quantum = self._encoder_quantum
+        q = self._arm_qpos if self._arm_qpos is not None else self.data.qpos[self._arm_q]
         if quantum is None:
-            return self.data.qpos[self._arm_q].copy(), self.data.qvel[self._arm_v].copy()
+            return q.copy(), self.joint_velocity_truth()
         # rint: np.round to whole counts without its Python-level dispatch (the same halves-to-even rounding)
-        return np.rint(self.data.qpos[self._arm_q] / quantum) * quantum, None
+        return np.rint(q / quantum) * quantum, None
 
     def joint_velocity_truth(self) -> np.ndarray:
         """The arm's true joint velocities: for the metrics and the recorder only, never for the brain."""
-        return self.data.qvel[self._arm_v].copy()
+        return (self._arm_qvel if self._arm_qvel is not None else self.data.qvel[self._arm_v]).copy()
 
     def ball_truth(self) -> BallState:
         """Ground truth of the ball: never to be passed to the robot's brain."""
