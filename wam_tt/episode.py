@@ -141,7 +141,9 @@ def scenario_scene(cfg: Config, scenario: str) -> scene_mod.Scene:
     return scene_for(cfg)
 
 
-@functools.lru_cache(maxsize=4)
+# room for a strike library (eight demonstrations by default) and the demonstration beside it: with fewer, the
+# trials of a batch read every file again in turn (~10 ms a trial)
+@functools.lru_cache(maxsize=32)
 def load_demonstration(path: str, robot_model: str, key: str = "strategy.demonstration"
                        ) -> demonstration.Demonstration:
     p = Path(path)
@@ -310,7 +312,7 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
     t = 0.0
     try:
         for _ in range(n_ticks):
-            t = world.time
+            t = data.time
             q, qd = world.encoders()
             tau = brain.tick(t, q, qd, frames_in_flight.pop_ready(t), keep_log=keep_episode)
             # the encoders' readings are kept always (two list appends): the joint peaks come from them at the end;
@@ -328,10 +330,9 @@ def run_trial(cfg: Config, scenario: str, seed: int, ball_states: list[BallState
                 truth_t[steps_done] = now
                 truth_pos[steps_done] = ball_now
                 steps_done += 1
-                n_events = len(judge.events)
-                judge.observe(model, data, now)
-                if len(judge.events) > n_events:
-                    metrics.on_events(judge.events[n_events:], world, brain)
+                began = judge.observe(model, data, now)
+                if began:
+                    metrics.on_events(judge.events[-began:], world, brain)
                 if now >= next_capture - 1e-9:
                     # the rays must see the arm where it is now, not before the step
                     mujoco.mj_kinematics(model, data)
