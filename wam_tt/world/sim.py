@@ -168,13 +168,18 @@ class World:
         quantum = self._encoder_quantum
         q = self._arm_qpos if self._arm_qpos is not None else self.data.qpos[self._arm_q]
         if quantum is None:
-            return q.copy(), self.joint_velocity_truth()
+            return q.copy(), self._arm_velocity().copy()
         # rint: np.round to whole counts without its Python-level dispatch (the same halves-to-even rounding)
         return np.rint(q / quantum) * quantum, None
 
     def joint_velocity_truth(self) -> np.ndarray:
         """The arm's true joint velocities: for the metrics and the recorder only, never for the brain."""
-        return (self._arm_qvel if self._arm_qvel is not None else self.data.qvel[self._arm_v]).copy()
+        return self._arm_velocity().copy()
+
+    def _arm_velocity(self) -> np.ndarray:
+        # MuJoCo's joint velocities of the arm (a live view where they are consecutive): exact encoders give
+        # them, and the metrics read them as truth
+        return self._arm_qvel if self._arm_qvel is not None else self.data.qvel[self._arm_v]
 
     def ball_truth(self) -> BallState:
         """Ground truth of the ball: never to be passed to the robot's brain."""
