@@ -34,6 +34,8 @@ import numpy as np
 from wam_tt import flight_kernels as kernels
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from wam_tt.belief import Belief
     from wam_tt.config import Config
 
@@ -398,6 +400,24 @@ def propagate_state(pos, vel, spin, duration: float, model: BallModel, dt: float
     return np.array(s[:3]), np.array(s[3:6]), np.array(s[6:]), bounces
 
 
+def landing_function(pos, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT
+                     ) -> Callable[[np.ndarray], np.ndarray]:
+    """v ↦ the position after ``duration`` of flight without bounces from ``pos`` at velocity v with spin ``spin``
+    (``propagate_state(pos, v, spin, duration, model, dt, bounce=False)[0]``, the same floats), with pos, spin,
+    the model and the step checked and converted once: a shooting method lands dozens of velocities from them."""
+    _check_step(dt)
+    if not duration >= 0:
+        raise ValueError(f"duration must be non-negative, got {duration!r}")
+    p, w = _floats3(pos, "pos"), _floats3(spin, "spin")
+    duration, dt, consts = float(duration), float(dt), _model_constants(model)
+    final = kernels.propagate_final
+
+    def position(vel) -> np.ndarray:
+        return np.array(final(*p, *_floats3(vel, "vel"), *w, duration, dt, False, consts)[0][:3])
+
+    return position
+
+
 def _propagate_floats(pos, vel, spin, duration: float, model: BallModel, dt: float = DEFAULT_DT,
                       bounce: bool = True) -> tuple[tuple[float, ...], list[Bounce]]:
     """``propagate_state`` with the final state as 9 plain floats (pos, vel, spin): the ball filter's predict step
@@ -410,6 +430,27 @@ def _propagate_floats(pos, vel, spin, duration: float, model: BallModel, dt: flo
     return s, (_bounces(rows) if len(rows) else [])
 
 
+def positions_frame_to_frame(pos, vel, spin, t0: float, times, model: BallModel, max_step: float) -> np.ndarray:
+    """Positions (len(times), 3) at the increasing ``times`` of the ball with state (pos, vel, spin) at ``t0``, each
+    from the state at the time before by ``propagate_state`` over the gap in steps of at most ``max_step`` (and at
+    least 1 µs), bounces included: what a filter predicting frame to frame predicts, in one kernel call. The same
+    floats as those propagations one by one, which run instead where a gap is negative or a state is not finite
+    (and refuse them as ``propagate_state`` does)."""
+    times = np.asarray(times, dtype=float)
+    if len(times) and np.isfinite(times).all() and times[0] >= t0 and np.all(times[1:] >= times[:-1]):
+        out = kernels.positions_at(*_start(pos, vel, spin), float(t0), times, float(max_step),
+                                   _model_constants(model))
+        if np.isfinite(out).all():
+            return out
+    out = np.empty((len(times), 3))
+    s, t = (*pos, *vel, *spin), t0
+    for i, ti in enumerate(times.tolist()):
+        s, _ = _propagate_floats(s[:3], s[3:6], s[6:], ti - t, model, dt=min(max(ti - t, 1e-6), max_step))
+        out[i] = s[:3]
+        t = ti
+    return out
+
+
 def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: int = -1,
                    max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True) -> PlaneCrossing | None:
     """First crossing of the plane y = ``plane_y`` moving in ``direction`` (−1: toward the robot, +1: away).
@@ -418,17 +459,36 @@ def plane_crossing(pos, vel, spin, model: BallModel, plane_y: float, direction: 
     at ``max_time``); the crossing is located inside its step by Newton on the RK4 sub-step. A ball that starts
     exactly on the plane is not counted as crossing it. Returns None if there is no crossing within ``max_time``.
     """
+    found = crossing_floats(_start(pos, vel, spin), model, plane_y, direction, max_time, dt, bounce)
+    if found is None:
+        return None
+    t, s, w, rows = found
+    bounces = _bounces(rows)
+    return PlaneCrossing(t, np.array(s[:3]), np.array(s[3:]), np.array(w), len(bounces), bounces)
+
+
+def start_floats(state: list[float]) -> tuple[float, ...]:
+    """The 9 floats (p, v, ω) of a state given as 9 Python floats (`ndarray.tolist()`), checked as `_start`
+    checks them (the same error for a non-finite one) without its conversions."""
+    if len(state) == 9 and all(map(math.isfinite, state)):
+        return tuple(state)
+    return _start(state[:3], state[3:6], state[6:])
+
+
+def crossing_floats(start: tuple[float, ...], model: BallModel, plane_y: float, direction: int = -1,
+                    max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True
+                    ) -> tuple[float, tuple[float, ...], tuple[float, ...], np.ndarray] | None:
+    """`plane_crossing` from the 9 checked floats of a start state (`_start`, `start_floats`), as the kernel
+    gives it: (time, state (6 floats), spin (3 floats), bounce rows (time, position, velocity before, velocity
+    after)), or None; no arrays or `Bounce`s made (the ball filter predicts the crossings of many planes a frame)."""
     _check_step(dt)
     if direction not in (-1, 1):
         raise ValueError(f"direction must be -1 or +1, got {direction!r}")
     if not max_time >= 0:
         raise ValueError(f"max_time must be non-negative, got {max_time!r}")
-    found, t, s, w, rows = kernels.crossing(*_start(pos, vel, spin), float(plane_y), int(direction),
-                                            float(max_time), float(dt), bool(bounce), _model_constants(model))
-    if not found:
-        return None
-    bounces = _bounces(rows)
-    return PlaneCrossing(t, np.array(s[:3]), np.array(s[3:]), np.array(w), len(bounces), bounces)
+    found, t, s, w, rows = kernels.crossing(*start, float(plane_y), int(direction), float(max_time), float(dt),
+                                            bool(bounce), _model_constants(model))
+    return (t, s, w, rows) if found else None
 
 
 def from_config(cfg: Config | Belief) -> BallModel:

@@ -50,6 +50,7 @@ if TYPE_CHECKING:
 _H = np.hstack([np.eye(3), np.zeros((3, 6))])
 _I9 = np.eye(9)
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md); a little slack for the model
+_FRAME_STEP = 0.02  # [s] the longest RK4 step of the prediction from one frame to the next
 
 # Learning the table's friction from a tracked bounce (fit_friction, BallFilter._learn_bounce). A ball's friction on a table top is 0.1-0.3
 # (reference ball.md): the believed value is good to about ±0.1, and an estimate outside 0.03-0.6 is not a table.
@@ -129,7 +130,7 @@ def _kalman_update(kf: KalmanFilter, z: np.ndarray, r: np.ndarray, s: np.ndarray
 def _propagate_frame(xl: list[float], dt: float, model: ballistics.BallModel) -> tuple[tuple[float, ...], list]:
     """The filter's prediction over dt (one frame, normally) from the 9 floats (p, v, ω): one RK4 step up to 20 ms,
     table bounces included; the state as 9 floats and the bounces."""
-    return ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, model, dt=min(max(dt, 1e-6), 0.02))
+    return ballistics._propagate_floats(xl[:3], xl[3:6], xl[6:], dt, model, dt=min(max(dt, 1e-6), _FRAME_STEP))
 
 
 @jit
@@ -206,15 +207,10 @@ class _BounceWatch:
 
 
 def _predicted_positions(x: np.ndarray, t0: float, times: list[float], model: ballistics.BallModel) -> np.ndarray:
-    """Positions at `times` of the ball that has state x (p, v, ω) at t0, frame to frame as the filter predicts."""
-    s = x.tolist()
-    out = np.empty((len(times), 3))
-    t = t0
-    for i, ti in enumerate(times):
-        s, _ = _propagate_frame(s, ti - t, model)
-        out[i] = s[:3]
-        t = ti
-    return out
+    """Positions at `times` of the ball that has state x (p, v, ω) at t0, frame to frame as the filter predicts
+    (`_propagate_frame` from each frame to the next)."""
+    xl = x.tolist()
+    return ballistics.positions_frame_to_frame(xl[:3], xl[3:6], xl[6:], t0, times, model, _FRAME_STEP)
 
 
 def fit_friction(watch: _BounceWatch, model: ballistics.BallModel) -> tuple[float, float]:
@@ -380,12 +376,14 @@ class BallFilter:
             self._q_last = (dt, cached)
             return cached
         q = self.cfg.process_noise**2
-        out = np.zeros((9, 9))
-        for i in range(3):
-            out[i, i], out[i + 3, i + 3] = q * dt**3 / 3, q * dt
-            out[i, i + 3] = out[i + 3, i] = q * dt**2 / 2
-        spin_q = _SPIN_DRIFT**2 * dt if self.cfg.spin_prior > 0 else 0.0
-        out[6:, 6:] = np.eye(3) * spin_q
+        # written out as one array (the stamps' jitter makes almost every dt new, so this runs most frames)
+        pp, pv, vv = q * dt**3 / 3, q * dt**2 / 2, q * dt
+        ww = _SPIN_DRIFT**2 * dt if self.cfg.spin_prior > 0 else 0.0
+        out = np.array(((pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0, 0.0),
+                        (0.0, 0.0, pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0), (pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, 0.0),
+                        (0.0, pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0),
+                        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww, 0.0),
+                        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww)))
         if len(self._q_cache) < 64:
             self._q_cache[key] = out
         return out
@@ -599,15 +597,17 @@ class BallFilter:
         if until is not None:
             steps = math.ceil(max(until - self.time, 0.0) / ballistics.DEFAULT_DT) + 2
             max_time = min(max_time, steps * ballistics.DEFAULT_DT)
-        xl = self.kf.x.ravel().tolist()
-        c = ballistics.plane_crossing(xl[:3], xl[3:6], xl[6:], self.model, plane_y, direction, max_time=max_time)
-        if c is None:
+        # the kernel's floats as they come: the planner asks for a dozen planes a frame
+        found = ballistics.crossing_floats(ballistics.start_floats(self.kf.x.ravel().tolist()), self.model, plane_y,
+                                           direction, max_time=max_time)
+        if found is None:
             return None
-        tt = c.time
-        vx, vy, vz = c.velocity.tolist()
-        bounce_y = tuple(float(b.position[1]) for b in c.bounces)
+        tt, state, _, rows = found
+        position, velocity = np.array(state[:3]), np.array(state[3:])
+        vx, vy, vz = state[3:]
+        bounce_y = tuple(row[2] for row in rows.tolist())   # each bounce row: time, position, ...
         if vy == 0.0:  # not a real crossing; numpy gives the inf/nan figures that plain floats cannot
-            return self._crossing_numpy(c, bounce_y)
+            return self._crossing_numpy(tt, position, velocity, bounce_y)
         # cov = Φ P Φᵀ, Φ = [I, tt I]: the position covariance after tt of constant velocity
         (p0, p1, p2, p3, p4, p5) = self.kf.P[:6, :6].tolist()
         c00 = (p0[0] + tt * p3[0]) + tt * (p0[3] + tt * p3[3])
@@ -626,17 +626,17 @@ class BallFilter:
         t20, t21, t22 = c20 - rz * c10, c21 - rz * c11, c22 - rz * c12
         pos_cov = np.array(((t00 - rx * t01, 0.0, t02 - rz * t01), (0.0, 0.0, 0.0), (t20 - rx * t21, 0.0, t22 - rz * t21)))
         q = -1.0 / vy
-        return CrossingPrediction(self.time + tt, c.position, c.velocity, math.sqrt(max(q * c11 * q, 0.0)),
-                                  pos_cov, c.n_bounces, bounce_y)
+        return CrossingPrediction(self.time + tt, position, velocity, math.sqrt(max(q * c11 * q, 0.0)),
+                                  pos_cov, len(bounce_y), bounce_y)
 
-    def _crossing_numpy(self, c: ballistics.PlaneCrossing, bounce_y: tuple[float, ...]) -> CrossingPrediction:
+    def _crossing_numpy(self, tt: float, position: np.ndarray, velocity: np.ndarray, bounce_y: tuple[float, ...]
+                        ) -> CrossingPrediction:
         """The same figures in numpy (inf/nan for a crossing with v_y = 0, which the float path cannot divide)."""
-        tt = c.time
         phi = np.hstack([np.eye(3), tt * np.eye(3)])
         cov = phi @ self.kf.P[:6, :6] @ phi.T
-        v = c.velocity
+        v = velocity
         proj = np.eye(3) - np.outer(v, [0.0, 1.0, 0.0]) / v[1]
         time_row = np.array([0.0, -1.0 / v[1], 0.0])
-        return CrossingPrediction(self.time + tt, c.position, c.velocity,
+        return CrossingPrediction(self.time + tt, position, velocity,
                                   math.sqrt(max(float(time_row @ cov @ time_row), 0.0)),
-                                  proj @ cov @ proj.T, c.n_bounces, bounce_y)
+                                  proj @ cov @ proj.T, len(bounce_y), bounce_y)

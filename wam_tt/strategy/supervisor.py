@@ -29,7 +29,8 @@ and the joint encoders.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+import copy
+from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -109,12 +110,14 @@ class SupervisorLog:
 
 class Supervisor:
     def __init__(self, strikes: list[Strike], limits: tuple[np.ndarray, np.ndarray], rest: np.ndarray,
-                 control_dt: float, params: SupervisorParams):
-        """`strikes`: the library (one or more); `limits`: the joints' soft range (lower, upper) [rad]."""
+                 control_dt: float, params: SupervisorParams, approach: float = 0.0):
+        """`strikes`: the library (one or more); `limits`: the joints' soft range (lower, upper) [rad], which
+        the reference approaches smoothly over its last `approach` rad (0: held at its edge)."""
         self.params = params
         self.strikes = list(strikes)
         self.rest = np.asarray(rest, dtype=float)
         self.q_min, self.q_max = limits
+        self.approach = float(approach)
         self.dt = control_dt
         n = self.rest.size
         self.log = SupervisorLog()
@@ -162,7 +165,7 @@ class Supervisor:
             self._adopt(plan, t)
             if self._seds_library is not None:
                 self._seds_lead = self._seds_library.lead(self.mix_of(plan), plan.qd, p.strike_time)
-            start_strike = plan.time - self._lead(plan)
+            start_strike = plan.time - self.lead(plan)
             if start_strike - t < p.min_swing_back_time:
                 # no time to swing back (a fast serve): strike at once from where the arm is, over the time left
                 self._start_strike(t, self.rest, zero)
@@ -173,11 +176,11 @@ class Supervisor:
         if self.stage == "swing_back":
             if plan is not None and plan is not self.plan:
                 self._adopt(plan, t)
-                remaining = self.plan.time - self._lead(self.plan) - t
+                remaining = self.plan.time - self.lead(self.plan) - t
                 if remaining > p.min_reaim_time:
                     # re-aim from the current reference: position, velocity and acceleration stay continuous
                     self._spline = _Spline(t, remaining, self._spline(t), self._back_state(self.plan))
-            due = t >= self.plan.time - self._lead(self.plan) - 1e-9
+            due = t >= self.plan.time - self.lead(self.plan) - 1e-9
             if self._seds_library is not None and self._spline.done(t):
                 # the plan moved the hit later after the swing back's last re-aim: the hitting DS starts from
                 # where the swing back ended (its start is fixed once the swing back can no longer be re-aimed)
@@ -209,7 +212,7 @@ class Supervisor:
         a radian or two of the stroke, more than the motors' torques give (measured on the G1's 5 N m wrist)."""
         if self.stage == "strike":
             return self.mix
-        if self.stage == "swing_back" and self.plan.time - self._lead(self.plan) - t <= self.params.min_reaim_time:
+        if self.stage == "swing_back" and self.plan.time - self.lead(self.plan) - t <= self.params.min_reaim_time:
             return self.mix_of(self.plan)
         return None
 
@@ -230,7 +233,7 @@ class Supervisor:
         total = sum(v for _, v in active)
         return [(i, v / total) for i, v in active]
 
-    def _lead(self, plan: HittingPlan) -> float:
+    def lead(self, plan: HittingPlan) -> float:
         """How long before the hit the strike begins: the nominal strike time, for the DMP (stretched over it)
         and the hitting DS alike. The DS's timing law holds it at its start until the path left needs the time
         left: its own stroke time at the planned hitting speed (0.13-0.2 s on launcher balls) left it late
@@ -259,12 +262,30 @@ class Supervisor:
         return q, qd
 
     def _within_limits(self, q, qd, qdd):
-        """The swing back ends moving, and a quintic that ends moving can overshoot: hold a joint at its soft
-        limit rather than drive it into the stop."""
-        out = (q < self.q_min) | (q > self.q_max)
-        if out.any():
-            q = np.clip(q, self.q_min, self.q_max)
-            qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
+        """The swing back ends moving, a quintic that ends moving can overshoot, and a stroke that takes up a
+        large offset can bulge past a joint's range: the reference is bent smoothly onto the soft range over its
+        last `approach` rad (a tanh, with the velocity and acceleration that go with it), so that a joint arriving
+        fast is slowed by the reference before the edge rather than stopped by it there (held at the edge, a 5 N m
+        wrist arriving at 7-11 rad/s ran 0.03 rad into its stop). Without an approach band: held at the edge."""
+        band = self.approach
+        if band <= 0.0:
+            out = (q < self.q_min) | (q > self.q_max)
+            if out.any():
+                q = np.clip(q, self.q_min, self.q_max)
+                qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
+            return q, qd, qdd
+        upper, lower = self.q_max - band, self.q_min + band
+        up, down = q > upper, q < lower
+        if not (up.any() or down.any()):
+            return q, qd, qdd
+        bent = up | down
+        side = np.where(up, 1.0, -1.0)          # toward the edge the joint is bent onto
+        knee = np.where(up, upper, lower)
+        depth = np.tanh(np.where(bent, side * (q - knee) / band, 0.0))
+        slope = 1.0 - depth * depth             # d(bent q)/dq
+        q = np.where(bent, knee + side * band * depth, q)
+        qdd = np.where(bent, qdd * slope - side * 2.0 * qd * qd * slope * depth / band, qdd)
+        qd = np.where(bent, qd * slope, qd)
         return q, qd, qdd
 
     def _follow_through_time(self, y: np.ndarray, yd: np.ndarray) -> float:
@@ -312,6 +333,22 @@ class Supervisor:
             primitive.reset()
             start_q, start_qd = start_q + share * primitive.start, start_qd + share * primitive.start_velocity
         self._correction = self.correction(t, duration, q - start_q, qd - start_qd)
+
+    def rehearse(self, plan: HittingPlan, t: float, dt: float) -> np.ndarray:
+        """The desired joint postures of the DMP strike under way from t to the hit, were `plan` offered from t
+        on, stepped every `dt` (coarser than the control step: a look ahead, not a reference), played on a
+        copy: the supervisor's own primitives are running state."""
+        rehearsal = copy.copy(self)
+        rehearsal.strikes = [replace(k, primitive=copy.deepcopy(k.primitive)) for k in self.strikes]
+        rehearsal.log = SupervisorLog()
+        rehearsal._goal, rehearsal._goal_velocity = self._goal.copy(), self._goal_velocity.copy()
+        rehearsal.dt = dt
+        postures = []
+        for k in range(int(np.floor((plan.time - t) / dt + 1e-9))):
+            postures.append(rehearsal._strike_step(t + k * dt, None, plan)[0])
+            if rehearsal.stage != "strike":
+                break
+        return np.array(postures).reshape(-1, self.rest.size)
 
     def configure_stroke(self, plan: HittingPlan, duration: float, primitives: list[DMP]
                          ) -> list[tuple[DMP, float]]:
