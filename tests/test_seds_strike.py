@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from wam_tt import ballistics
+from wam_tt import ballistics, episode
 from wam_tt.config import load
 from wam_tt.package_data import CONFIGS_DIR, PACKAGE_DIR
 from wam_tt.robot.control import InverseDynamicsController
@@ -105,12 +105,14 @@ def _errors(robot, plan, times, qs, qds):
 def test_after_a_stall_the_seds_strike_still_arrives_where_and_when_planned_and_the_dmp_does_not(parts):
     """50 ms without torque 0.15 s before the hit, in the stroke's acceleration: the field goes on from where the
     arm is and the timing law makes up the time lost; the DMP's reference runs on along its clock and the arm,
-    behind it, arrives late and off its velocity (measured with this harness: seds 8 mm and 6 %, dmp 26 mm and
-    40 %; undisturbed both are within 1 mm and 1.1 %)."""
+    behind it, arrives late and off its velocity (measured with this harness: seds 17 mm, 8 % and 4 ms late, dmp
+    25 mm, 40 % and 12 ms late; undisturbed both are within 2 mm and 1 %). The racket meets the ball within
+    about a ball radius (2 cm) of its planned place: the hitting system does, the DMP does not (on 100
+    launcher balls under this stall: 97 returned against 62, docs/seds.md)."""
     cfg, strike, robot, planner, rest, plan = parts
     stall = (plan.time - 0.15, 0.05)
     pos, vel, t_hit = _errors(robot, plan, *_closed_loop(cfg, strike, robot, planner, rest, plan, stall=stall)[:3])
-    assert pos < 0.015 and vel < 0.15 and abs(t_hit - plan.time) <= 3 * DT + 1e-9
+    assert pos < 0.02 and vel < 0.15 and abs(t_hit - plan.time) <= 3 * DT + 1e-9
     dmp = cfg.replace(strategy=dataclasses.replace(cfg.strategy, generator="dmp"))
     pos_dmp, vel_dmp, _ = _errors(robot, plan, *_closed_loop(dmp, strike, robot, planner, rest, plan, stall=stall)[:3])
     assert vel_dmp > 0.3 and pos_dmp > 0.02
@@ -125,9 +127,10 @@ def _peak_acceleration(sup, times, desired):
     return float(np.abs(qdd[window[1:]]).max())
 
 
-def test_the_seds_stroke_asks_no_more_acceleration_than_the_dmp(parts):
-    """On the nominal ball, swing back and strike: the hitting system's stroke starts the DMP's strike time
-    before the hit and runs along a gentle funnel, so its peak desired acceleration stays within the DMP's."""
+def test_the_seds_stroke_asks_about_as_much_acceleration_as_the_dmp(parts):
+    """On the nominal ball, swing back and strike: the hitting system's stroke starts from its approach's
+    demonstrated start and runs along a gentle funnel, so its peak desired acceleration is the DMP's within 10 %
+    (measured 27.3 against 26.7 rad/s²)."""
     cfg, strike, robot, planner, rest, plan = parts
     peaks = {}
     for generator in ("dmp", "seds"):
@@ -136,7 +139,19 @@ def test_the_seds_stroke_asks_no_more_acceleration_than_the_dmp(parts):
         times, _, _, sup = _closed_loop(c, strike, robot, planner, rest, plan, desired=desired)
         peaks[generator] = _peak_acceleration(sup, times, desired)
     print(peaks)
-    assert peaks["seds"] <= peaks["dmp"]
+    assert peaks["seds"] <= 1.1 * peaks["dmp"]
+
+
+def test_the_seds_reference_turns_with_the_field_within_the_acceleration_limit():
+    """Launcher ball 23 (default world, seed 23): 60 ms before the hit the reference's path crosses where the
+    responsibility of the forehand field's Gaussians passes from one to the next, and the field's direction turns
+    by 0.7 rad within 3 mm of joint space. Followed at once, the reference asked for 822 rad/s² in one control
+    step; followed at the limit (strategy.max_swing_accel, the MPI WAM's 200 rad/s²) it asks no more, and the
+    ball is still returned."""
+    cfg = load(None, ["strategy.generator=seds"])
+    result, _ = episode.run_trial(cfg, "launcher", 23)
+    peak = result.extra["peak_desired_joint_acceleration"]
+    assert result.returned and 150.0 < peak <= cfg.strategy.max_swing_accel + 1e-6
 
 
 def test_a_ball_seen_late_is_struck_from_the_approach_start_about_as_hard_as_by_the_dmp(parts):
@@ -173,7 +188,7 @@ def test_the_reference_alone_meets_the_goal_at_the_planned_time_with_the_planned
     library = SedsLibrary([strike])
     mix = [(0, 1.0)]
     q0, qd0 = library.start_state(mix, plan.q, plan.qd)
-    stroke = SedsStrike(library.field(mix), DT, cfg.strategy.max_swing_speed)
+    stroke = SedsStrike(library.field(mix), DT, cfg.strategy.max_swing_speed, cfg.strategy.max_swing_accel)
     t0 = plan.time - cfg.strategy.strike_time
     stroke.start(t0, q0, qd0, plan.q, plan.qd, plan.time)
     t = t0

@@ -33,6 +33,10 @@ hitting posture the field crawled at 0.11 rad/s for more than a second.
 **Feedback.** The reference state ξ is pulled toward the measured joint angles at `PULL_RATE` beyond twice the
 lock radius, less and less from there to the lock radius: after a perturbation the stroke goes on from where the arm is (the DS property), instead of a reference
 that runs on ahead of it as a time-indexed primitive does.
+
+**Acceleration.** The reference turns toward the field's velocity no faster than `strategy.max_swing_accel` in any
+joint (`SedsStrike._turn`): a field learned from one demonstration turns sharply where its Gaussians hand over
+to each other away from the demonstrated path.
 """
 
 from __future__ import annotations
@@ -255,9 +259,10 @@ class SedsStrike:
     by the timing law (`_asked_speed`) and the reference is pulled toward the measured joints.
     """
 
-    def __init__(self, field: MixedField, dt: float, max_joint_speed: float):
+    def __init__(self, field: MixedField, dt: float, max_joint_speed: float, max_joint_accel: float):
         self.field, self.dt = field, dt
         self.max_joint_speed = max_joint_speed   # [rad/s] no joint of the reference moves faster
+        self.max_joint_accel = max_joint_accel   # [rad/s²] nor changes its speed faster (`_turn`)
         self.passed = False
         self.speed = 0.0
         self._path = 0.0
@@ -338,6 +343,17 @@ class SedsStrike:
             law = float(np.clip(s + a * dt, 0.0, limit))
         return share * law + (1.0 - share) * locked
 
+    def _turn(self, velocity: np.ndarray) -> np.ndarray:
+        """The velocity the reference takes toward the field's `velocity` within one control step, no joint
+        faster than max_joint_accel. A SEDS field learned from one demonstration turns sharply where the
+        responsibility of its Gaussians passes from one to the next away from the demonstrated path (measured:
+        0.7 rad of direction over 3 mm of joint space, 800 rad/s² in one step on launcher ball 23; p95 of the
+        strikes' peak 611 rad/s² over 100 launcher balls): the reference follows the turn at the limit."""
+        change = velocity - self._velocity
+        largest = float(np.max(np.abs(change)))
+        cap = self.max_joint_accel * self.dt
+        return velocity if largest <= cap else self._velocity + change * (cap / largest)
+
     def step(self, t: float, q_measured: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference at control time t; the reference is then advanced to the next control step."""
         f, dt = self.field, self.dt
@@ -350,7 +366,9 @@ class SedsStrike:
         self.speed = self._asked_speed(x, self.hit_time - t, lag)
         self._lateral *= math.exp(-dt / SPEED_FILTER)   # a start velocity off the field's direction dies out
         self._path_error *= math.exp(-dt / PATH_BLEND)
-        velocity = self.speed * direction + self._lateral
+        velocity = self._turn(self.speed * direction + self._lateral)
+        # the speed along the field that the reference has, for the timing law's next step
+        self.speed = max(float(velocity @ direction), 0.0)
         acceleration = (velocity - self._velocity) / dt
         self._velocity = velocity
         out = (x.copy(), velocity.copy(), acceleration)
@@ -365,7 +383,7 @@ class SedsStrike:
         self.passed = False
         for i in range(max(n, 1)):
             e = direction if i == 0 else f(x)
-            step = h * (self.speed * e + self._lateral + pull)
+            step = h * ((velocity if i == 0 else self.speed * e + self._lateral) + pull)
             if f.hits(x, step):
                 self.passed = True
                 break

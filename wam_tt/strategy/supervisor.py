@@ -70,6 +70,7 @@ class SupervisorParams:
     min_reaim_time: float       # the swing back is re-aimed at a new plan only this long before its end [s]
     generator: str              # what drives the strike: "dmp" (Kober 2010) or "seds" (the hitting DS)
     max_swing_speed: float      # the MPI limit on joint speed outside the hit [rad/s] (the seds reference's cap)
+    max_swing_accel: float      # the MPI limit on joint acceleration [rad/s²] (the seds reference's cap)
     #: weights per DoF of the strike primitive: its shape, not a tunable (a learned primitive file fixes it)
     n_weights: ClassVar[int] = 30
 
@@ -319,7 +320,8 @@ class Supervisor:
         self._mix = self.mix_of(plan)
         self._enter("strike", t)
         if self._seds_library is not None:
-            self._seds = SedsStrike(self._seds_library.field(self._mix), self.dt, self.params.max_swing_speed)
+            self._seds = SedsStrike(self._seds_library.field(self._mix), self.dt, self.params.max_swing_speed,
+                                    self.params.max_swing_accel)
             self._seds.start(t, q, qd, plan.q, plan.qd, plan.time)
             return
         duration = max(plan.time - t, self.params.min_strike_time * 0.5)
