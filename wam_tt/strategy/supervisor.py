@@ -70,6 +70,7 @@ class SupervisorParams:
     min_reaim_time: float       # the swing back is re-aimed at a new plan only this long before its end [s]
     generator: str              # what drives the strike: "dmp" (Kober 2010) or "seds" (the hitting DS)
     max_swing_speed: float      # the MPI limit on joint speed outside the hit [rad/s] (the seds reference's cap)
+    max_swing_accel: float      # the MPI limit on joint acceleration [rad/s²] (the seds reference's cap)
     #: weights per DoF of the strike primitive: its shape, not a tunable (a learned primitive file fixes it)
     n_weights: ClassVar[int] = 30
 
@@ -132,6 +133,7 @@ class Supervisor:
         # the hitting DS of each strike (learned once per process), when it drives the strike
         self._seds_library = SedsLibrary(self.strikes) if params.generator == "seds" else None
         self._seds: SedsStrike | None = None
+        self._seds_lead = params.strike_time
         self._enter("await", 0.0)
 
     @property
@@ -162,6 +164,8 @@ class Supervisor:
             if plan is None or plan.time - t < p.min_strike_time:
                 return self.rest, zero, zero
             self._adopt(plan, t)
+            if self._seds_library is not None:
+                self._seds_lead = self._seds_library.lead(self.mix_of(plan), plan.qd, p.strike_time)
             start_strike = plan.time - self.lead(plan)
             if start_strike - t < p.min_swing_back_time:
                 # no time to swing back (a fast serve): strike at once from where the arm is, over the time left
@@ -236,6 +240,8 @@ class Supervisor:
         left: its own stroke time at the planned hitting speed (0.13-0.2 s on launcher balls) left it late
         whenever the plan after the bounce slowed the hit or brought it forward, and its swing back chased a
         start that moved with the hitting speed."""
+        if self._seds_library is not None:
+            return self._seds_lead
         return self.params.strike_time
 
     def offset_start(self, plan: HittingPlan, clip: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -314,7 +320,8 @@ class Supervisor:
         self._mix = self.mix_of(plan)
         self._enter("strike", t)
         if self._seds_library is not None:
-            self._seds = SedsStrike(self._seds_library.field(self._mix), self.dt, self.params.max_swing_speed)
+            self._seds = SedsStrike(self._seds_library.field(self._mix), self.dt, self.params.max_swing_speed,
+                                    self.params.max_swing_accel)
             self._seds.start(t, q, qd, plan.q, plan.qd, plan.time)
             return
         duration = max(plan.time - t, self.params.min_strike_time * 0.5)
