@@ -289,14 +289,20 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _interruptible() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process tree from /proc")
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGKILL],
                          ids=["SIGTERM", "SIGINT", "SIGHUP", "SIGKILL"])
 def test_web_replay_stopped_by_a_signal_leaves_no_server_behind(recorded, signum):
     web, grpc = free_port(), free_port()
+    # the replay as a terminal's foreground command gets Ctrl-C: a suite started in the background (`cmd &` in a
+    # script) runs with SIGINT ignored, which a child inherits and by convention keeps (it then ignores the signal)
     replay = subprocess.Popen([sys.executable, "-m", "wam_tt", "replay", str(recorded[3]), "--web", "--web-port",
                                str(web), "--grpc-port", str(grpc)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True)
+                              text=True, preexec_fn=_interruptible)  # noqa: PLW1509 - one syscall
     try:
         url = replay.stdout.readline().strip()
         assert url.startswith(f"http://127.0.0.1:{web}/"), replay.stderr.read()
