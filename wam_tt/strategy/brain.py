@@ -359,6 +359,29 @@ class Brain:
             self._plan_spread = spread
         return plan
 
+    def why_not(self, t: float, hit_time: float, ball_pos: np.ndarray, ball_vel: np.ndarray, spin: np.ndarray,
+                bounce_y: float, q: np.ndarray) -> str:
+        """Why this brain, waiting at posture q at time t, would not hit a ball passing `ball_pos` with `ball_vel`
+        at `hit_time` after bouncing at y = `bounce_y` on its half: "" if it would plan it; "low over the table"
+        (`_may_hit_at`); the planner's reason (`hitting.WHY_NOT`); "cannot strike" (the stroke would start out of
+        range or too fast, `Supervisor.can_strike`); "swing limits" (the swing back breaks the hitting cost's
+        limits). For diagnoses from the world's truth (scripts/rally_reach.py): never called while playing."""
+        if not self._may_hit_at(ball_pos, [bounce_y]):
+            return "low over the table"
+        after_bounce = time_after_bounce(ball_pos, ball_vel, bounce_y)
+        weights = self.selector.weights(ball_pos, ball_vel, after_bounce)
+        planner = self._planner_for(weights)
+        planner.reset()
+        plan, why = planner.attempt(t, hit_time, ball_pos, ball_vel, spin, q)
+        if plan is None:
+            return why
+        plan.weights, plan.after_bounce = weights, after_bounce
+        if not self.supervisor.can_strike(plan):
+            return "cannot strike"
+        if self.belief.strategy.hitting == "chosen" and self.hit_cost(plan, t, q) is None:
+            return "swing limits"
+        return ""
+
     def _weights_of(self, mix: list[tuple[int, float]]) -> np.ndarray | None:
         """The gating weights of a mix of strikes (None for a library of one)."""
         if self.selector.single:

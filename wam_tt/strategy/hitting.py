@@ -26,6 +26,12 @@ if TYPE_CHECKING:
     from wam_tt.config import StrategyConfig
 
 
+#: why `HittingPlanner.attempt` found no plan, in the order it checks: too little time; no outgoing velocity that
+#: lands on the target (or its fallbacks) over the net; a racket faster than the limit; no converged IK for the
+#: racket pose (out of the arm's reach, or only through a joint range); a joint hitting speed over the limit
+WHY_NOT = ("too late", "no shot", "racket speed", "reach", "joint speed")
+
+
 @dataclass(frozen=True)
 class HittingParams:
     """The planner's tunables, all from the configuration's `strategy` section (no defaults of their own)."""
@@ -133,9 +139,14 @@ class HittingPlanner:
     def plan(self, now: float, crossing_time: float, ball_pos: np.ndarray, ball_vel: np.ndarray,
              ball_spin: np.ndarray, q_now: np.ndarray) -> HittingPlan | None:
         """A plan for hitting the ball at its predicted plane crossing (absolute time `crossing_time`)."""
+        return self.attempt(now, crossing_time, ball_pos, ball_vel, ball_spin, q_now)[0]
+
+    def attempt(self, now: float, crossing_time: float, ball_pos: np.ndarray, ball_vel: np.ndarray,
+                ball_spin: np.ndarray, q_now: np.ndarray) -> tuple[HittingPlan | None, str]:
+        """`plan`, and why there is none: the first check that failed, one of `WHY_NOT` ("" with a plan)."""
         p = self.params
         if crossing_time - now < p.min_time_to_hit:
-            return None
+            return None, "too late"
         target = np.array(p.target, dtype=float)
         fallback = ""
         vout = None
@@ -147,21 +158,21 @@ class HittingPlanner:
                 target, fallback = tgt, why
                 break
         if vout is None:
-            return None
+            return None, "no shot"
         normal, racket_vel = ballistics.racket_for_outgoing(ball_vel, vout, self.model.racket_cor)
         if np.linalg.norm(racket_vel) > p.max_racket_speed:
-            return None
+            return None, "racket speed"
         ik = self.ik.solve(ball_pos - self.contact_offset * normal, normal,
                            self._last_q if self._last_q is not None else q_now)
         if not ik.converged:
-            return None
+            return None, "reach"
         qd = self.ik.joint_velocity(ik.q, racket_vel)
         if np.max(np.abs(qd)) > p.max_joint_speed:
-            return None
+            return None, "joint speed"
         self._last_vout, self._last_q = vout, ik.q
         return HittingPlan(time=crossing_time, ball_pos=np.asarray(ball_pos, float), ball_vel_in=np.asarray(ball_vel),
                            ball_vel_out=vout, normal=normal, racket_vel=racket_vel, target=target,
-                           landing_time=t_flight, q=ik.q, qd=qd, fallback=fallback)
+                           landing_time=t_flight, q=ik.q, qd=qd, fallback=fallback), ""
 
 
     def plan_static(self, hit_time: float, ball_pos: np.ndarray, racket_vel: np.ndarray, q_now: np.ndarray
