@@ -4,19 +4,16 @@ subsampled, while the DTW distance is a sum over the alignment and grows with th
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
+from run_cli import script
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def bench_module():
-    spec = importlib.util.spec_from_file_location("bench_lasa", ROOT / "scripts" / "bench_lasa.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script("bench_lasa")
 
 
 def curve_pair(n: int):

@@ -9,12 +9,11 @@ be near the truth, and the prediction of the second bounce (on the robot's half)
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from run_cli import script
 
 from wam_tt import ballistics, belief, config
 from wam_tt.package_data import DATA_DIR
@@ -135,11 +134,7 @@ def test_until_a_bounce_is_learned_the_filter_is_the_old_one(cfg, serves):
 
 
 def _bench_module():
-    spec = importlib.util.spec_from_file_location("bench_perception", ROOT / "scripts" / "bench_perception.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return script("bench_perception")
 
 
 def _robot_half_bounce(flight) -> float:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from run_cli import script
 
 from wam_tt import ballistics, belief, config
 from wam_tt.camera_model import Frame
@@ -21,11 +20,7 @@ PLANE_Y = -2.22
 
 
 def _bench_module():
-    spec = importlib.util.spec_from_file_location("bench_perception", ROOT / "scripts" / "bench_perception.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up while the class is built
-    spec.loader.exec_module(mod)
-    return mod
+    return script("bench_perception")
 
 
 @pytest.fixture(scope="module")

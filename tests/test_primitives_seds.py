@@ -3,7 +3,6 @@
 All demonstrations here are synthetic (the LASA benchmark is scripts/bench_lasa.py, which needs the `bench` extra).
 """
 
-import importlib.util
 import math
 import pathlib
 import subprocess
@@ -12,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 import scipy.optimize
+from run_cli import script
 
 from wam_tt.primitives.dmp import DMP
 from wam_tt.primitives.seds import SEDS, HittingDS, _Layout, _mse_and_gradient, fit_gmm, rotation_between
@@ -332,10 +332,7 @@ def test_hitting_ds_bad_configuration_names_the_argument(hitting):
 
 # ---------------------------------------------------------------------------------------- bench_lasa's metrics
 def bench_module():
-    spec = importlib.util.spec_from_file_location("bench_lasa", ROOT / "scripts" / "bench_lasa.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script("bench_lasa")
 
 
 def test_swept_error_area_and_dtw_on_curves_with_known_answers():

@@ -7,7 +7,6 @@ at every candidate point cannot be hit, whatever the IK does. A ball the robot r
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import subprocess
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_cli import script
 
 from wam_tt import episode
 from wam_tt.config import load
@@ -28,10 +28,7 @@ WIDE_BALL = 2440950710608614359
 
 
 def reach_module():
-    spec = importlib.util.spec_from_file_location("rally_reach", ROOT / "scripts" / "rally_reach.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script("rally_reach")
 
 
 def test_table_bounces_are_found_once_each_on_the_robots_half_only():
@@ -93,6 +90,6 @@ def test_the_command_reports_the_ceiling_of_a_run(tmp_path):
 
 def test_a_directory_that_is_not_a_run_is_one_line_and_status_2(tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / "scripts" / "rally_reach.py"), str(tmp_path)],
-                          capture_output=True, text=True)
+                          check=False, capture_output=True, text=True)
     assert done.returncode == 2
     assert done.stderr.strip().count("\n") == 0 and "config.toml" in done.stderr
