@@ -462,9 +462,11 @@ def _kernel_cases() -> list:
                  rng.uniform(-12, -2), rng.uniform(-4, 3), *rng.uniform(-300, 300, 3))
         found, t, s, w, rows = fk.crossing(*map(float, start), -2.2 if i % 2 else 0.3, -1 if i % 2 else 1, 1.5,
                                            0.04, True, m)
+        many = fk.crossings(*map(float, start), np.array([0.3, -0.6, -1.2, -2.2]), -1, 1.5, 0.04, True, m)
         final, rows2 = fk.propagate_final(*map(float, start), 0.9, 0.02, True, m)
         frames = fk.positions_at(*map(float, start), 0.1, 0.1 + np.cumsum(rng.uniform(0.004, 0.006, 30)), 0.02, m)
-        out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist(), frames.tolist()])
+        out.append([found, t, list(s), list(w), rows.tolist(), list(final), rows2.tolist(), frames.tolist(),
+                    [part.tolist() for part in many]])
     return out
 
 
@@ -518,6 +520,35 @@ def test_plane_crossing_fast_path_is_bit_identical_to_the_step_loop():
         assert fast.spin.tolist() == list(w)
         assert [(b.time, b.position.tolist()) for b in fast.bounces] == [(r[0], r[1:4]) for r in rows.tolist()]
     assert n_bounced > 20 and n_none > 20
+
+
+def test_the_crossings_of_many_planes_from_one_flight_are_each_planes_own_bit_for_bit():
+    """`crossings_floats` (the hitting point's ~18 candidate planes a frame from one integration) against each
+    plane's own step loop: the same time, state, spin and bounce rows, or None alike; planes crossed in the same
+    step, in a step with a bounce, after a bounce, and never."""
+    rng = np.random.default_rng(21)
+    model = BallModel(buoyancy=True, table_friction=0.15)
+    planes = np.round(-0.6 - 0.1 * np.arange(18), 10)   # the default hitting region, from the net side
+    counts = {"found": 0, "none": 0, "after a bounce": 0}
+    for i in range(150):
+        pos = [rng.uniform(-0.8, 0.8), rng.uniform(-1.2, 1.5), rng.uniform(0.8, 1.4)]
+        vel = [rng.uniform(-2.0, 2.0), rng.uniform(-12.0, -2.0), rng.uniform(-4.0, 3.0)]
+        spin = rng.uniform(-300.0, 300.0, 3)
+        max_time, dt = (1.2, bl.DEFAULT_DT) if i % 3 else (0.53, 0.03)  # a coarse step crosses several planes
+        start = bl.start_floats([*pos, *vel, *spin])
+        batch = bl.crossings_floats(start, model, planes, -1, max_time=max_time, dt=dt)
+        for plane_y, got in zip(planes, batch):
+            ref = _plane_crossing_by_advance(pos, vel, spin, model, float(plane_y), -1, max_time, dt)
+            assert (got is None) == (ref is None)
+            if got is None:
+                counts["none"] += 1
+                continue
+            counts["found"] += 1
+            counts["after a bounce"] += len(got[3]) > 0
+            t, s_ref, w, rows = ref
+            assert got[0] == t and list(got[1]) == list(s_ref) and list(got[2]) == list(w)
+            assert got[3].tolist() == rows.tolist()
+    assert counts["found"] > 500 and counts["none"] > 100 and counts["after a bounce"] > 100
 
 
 def test_the_float_crossing_is_the_vacuum_closed_form_and_plane_crossing_itself():

@@ -491,6 +491,24 @@ def crossing_floats(start: tuple[float, ...], model: BallModel, plane_y: float, 
     return (t, s, w, rows) if found else None
 
 
+def crossings_floats(start: tuple[float, ...], model: BallModel, planes: np.ndarray, direction: int = -1,
+                     max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True
+                     ) -> list[tuple[float, tuple[float, ...], tuple[float, ...], np.ndarray] | None]:
+    """`crossing_floats` for several planes y = planes[k] from one integration of the flight, each plane's answer
+    the same bit for bit as its own (the ball filter's choice of a hitting point asks for ~18 planes a frame)."""
+    _check_step(dt)
+    if direction not in (-1, 1):
+        raise ValueError(f"direction must be -1 or +1, got {direction!r}")
+    if not max_time >= 0:
+        raise ValueError(f"max_time must be non-negative, got {max_time!r}")
+    found, times, states, spins, counts, rows = kernels.crossings(
+        *start, np.asarray(planes, dtype=float), int(direction), float(max_time), float(dt), bool(bounce),
+        _model_constants(model))
+    states, spins = states.tolist(), spins.tolist()
+    return [(float(times[k]), tuple(states[k]), tuple(spins[k]), rows[:counts[k]]) if found[k] else None
+            for k in range(len(found))]
+
+
 def from_config(cfg: Config | Belief) -> BallModel:
     """The analytic model with the constants of a configuration (the scene's nominal ones, buoyancy as the
     scene has it) or of the robot's belief (its model of the ball)."""

@@ -287,12 +287,35 @@ def propagate_grid(x, y, z, vx, vy, vz, wx, wy, wz, duration, dt, bounce, m):
 def crossing(x, y, z, vx, vy, vz, wx, wy, wz, plane_y, direction, max_time, dt, bounce, m):
     """The first crossing of the plane y = plane_y moving in ``direction`` within max_time, in steps of dt from
     t = 0 (the last one cut at max_time): (found, time, state, spin, bounce rows); the last state if not found.
+    ``crossings`` with one plane."""
+    found, times, states, spins, counts, rows = crossings(x, y, z, vx, vy, vz, wx, wy, wz, np.array([plane_y]),
+                                                          direction, max_time, dt, bounce, m)
+    st, sw = states[0], spins[0]
+    # plain floats, as a Python caller's arithmetic on them is fastest
+    return (bool(found[0]), float(times[0]),
+            (float(st[0]), float(st[1]), float(st[2]), float(st[3]), float(st[4]), float(st[5])),
+            (float(sw[0]), float(sw[1]), float(sw[2])), rows[:counts[0]])
 
-    Fast path: a step without a bounce that ends on the near side of the plane is the same RK4 step that
-    ``advance`` would take (``rk4`` written out on local floats, operation for operation, so the result is
-    bit-identical), taken here without its bookkeeping; any other step (a bounce or the crossing inside it) goes
-    through ``advance`` from the same state, reusing that first RK4 step.
+
+@jit
+def crossings(x, y, z, vx, vy, vz, wx, wy, wz, planes, direction, max_time, dt, bounce, m):
+    """The first crossing of each plane y = planes[k] moving in ``direction`` within max_time, from one flight in
+    steps of dt from t = 0 (the last one cut at max_time): (found (n,), time (n,), state (n, 6), spin (n, 3),
+    bounce rows before each crossing (n,), bounce rows); a plane not found has the flight's last state and time.
+    Each plane's figures are those of its own flight integrated alone, bit for bit: every plane sees the same
+    steps, and a step in which a plane is crossed is located for it from the step's start as alone.
+
+    Fast path: a step without a bounce that crosses no plane is the same RK4 step that ``advance`` would take
+    (``rk4`` written out on local floats, operation for operation, so the result is bit-identical), taken here
+    without its bookkeeping; any other step (a bounce, or a crossing inside it) goes through ``advance`` from the
+    same state, reusing that first RK4 step.
     """
+    n = len(planes)
+    found = np.zeros(n, dtype=np.bool_)
+    times = np.empty(n)
+    states, spins = np.empty((n, 6)), np.empty((n, 3))
+    counts = np.zeros(n, dtype=np.int64)
+    left = n
     w = (wx, wy, wz)
     c = coefficients(w, m)
     bounces = np.empty((math.ceil(max_time / dt) + 1, BOUNCE_COLUMNS))
@@ -302,7 +325,7 @@ def crossing(x, y, z, vx, vy, vz, wx, wy, wz, plane_y, direction, max_time, dt, 
     nk, mx, my, mz, g = c
     nk = -nk
     hh, p, q = 0.5 * dt, dt * dt / 6.0, dt / 6.0
-    while t < max_time:
+    while t < max_time and left:
         h = max_time - t
         if dt <= h:
             h = dt
@@ -337,15 +360,29 @@ def crossing(x, y, z, vx, vy, vz, wx, wy, wz, plane_y, direction, max_time, dt, 
         # a step ending at the table plane may hold a bounce: from above it is located in ``advance``; from at or
         # below it (a ball past the table, falling) ``bounce_in`` decides without locating anything
         slow = bounce and z1 <= contact_z and (z > contact_z or bounce_in(s0, s1, h, c, m)[0])
-        if slow or (y - plane_y) * direction < 0 <= (y1 - plane_y) * direction:
-            crossed, s, w, c, t, nb = advance(s0, w, c, t, h, bounce, True, plane_y, direction, s1, m, bounces,
-                                              nb)
+        for i in range(n):
+            if found[i] or not (slow or (y - planes[i]) * direction < 0 <= (y1 - planes[i]) * direction):
+                continue
+            crossed, s, sw, _, st, snb = advance(s0, w, c, t, h, bounce, True, planes[i], direction, s1, m,
+                                                  bounces, nb)
             if crossed:
-                return True, t, s, w, bounces[:nb]
+                found[i], times[i], counts[i] = True, st, snb
+                for j in range(6):
+                    states[i, j] = s[j]
+                for j in range(3):
+                    spins[i, j] = sw[j]
+                left -= 1
+        if slow:
+            _, s, w, c, t, nb = advance(s0, w, c, t, h, bounce, False, 0.0, direction, s1, m, bounces, nb)
             x, y, z, vx, vy, vz = s
             nk, mx, my, mz, g = c
             nk = -nk
         else:
             x, y, z, vx, vy, vz = s1
             t += h
-    return False, t, (x, y, z, vx, vy, vz), w, bounces[:nb]
+    for i in range(n):
+        if not found[i]:
+            times[i], counts[i] = t, nb
+            states[i, 0], states[i, 1], states[i, 2], states[i, 3], states[i, 4], states[i, 5] = x, y, z, vx, vy, vz
+            spins[i, 0], spins[i, 1], spins[i, 2] = w[0], w[1], w[2]
+    return found, times, states, spins, counts, bounces[:nb]

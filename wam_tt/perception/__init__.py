@@ -42,6 +42,10 @@ class Tracker:
                          ) -> CrossingPrediction | None:
         return self.filter.predict_crossing(plane_y, direction, until=until)
 
+    def predict_crossings(self, planes, direction: int = -1, until: float | None = None
+                          ) -> list[CrossingPrediction | None]:
+        return self.filter.predict_crossings(planes, direction, until=until)
+
     def racket_contact(self, t: float, centre, normal, velocity, radius: float) -> bool:
         return self.filter.racket_contact(t, centre, normal, velocity, radius)
 

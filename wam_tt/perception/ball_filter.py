@@ -594,15 +594,31 @@ class BallFilter:
         """
         if not self.tracking:
             return None
-        if until is not None:
-            steps = math.ceil(max(until - self.time, 0.0) / ballistics.DEFAULT_DT) + 2
-            max_time = min(max_time, steps * ballistics.DEFAULT_DT)
         # the kernel's floats as they come: the planner asks for a dozen planes a frame
         found = ballistics.crossing_floats(ballistics.start_floats(self.kf.x.ravel().tolist()), self.model, plane_y,
-                                           direction, max_time=max_time)
-        if found is None:
-            return None
-        tt, state, _, rows = found
+                                           direction, max_time=self._horizon(max_time, until))
+        return None if found is None else self._crossing(*found)
+
+    def predict_crossings(self, planes, direction: int = -1, max_time: float = 2.0, until: float | None = None
+                          ) -> list[CrossingPrediction | None]:
+        """`predict_crossing` of each plane y = planes[k], from one integration of the flight (each the same bit
+        for bit as its own)."""
+        if not self.tracking:
+            return [None] * len(planes)
+        found = ballistics.crossings_floats(ballistics.start_floats(self.kf.x.ravel().tolist()), self.model,
+                                            np.asarray(planes, dtype=float), direction,
+                                            max_time=self._horizon(max_time, until))
+        return [None if f is None else self._crossing(*f) for f in found]
+
+    def _horizon(self, max_time: float, until: float | None) -> float:
+        """How far ahead to integrate: `max_time`, or two whole steps past `until` (absolute time)."""
+        if until is None:
+            return max_time
+        steps = math.ceil(max(until - self.time, 0.0) / ballistics.DEFAULT_DT) + 2
+        return min(max_time, steps * ballistics.DEFAULT_DT)
+
+    def _crossing(self, tt: float, state: tuple[float, ...], _spin, rows: np.ndarray) -> CrossingPrediction:
+        """The prediction of a crossing the kernel found after tt (its state and bounce rows), with its spread."""
         position, velocity = np.array(state[:3]), np.array(state[3:])
         vx, vy, vz = state[3:]
         bounce_y = tuple(row[2] for row in rows.tolist())   # each bounce row: time, position, ...

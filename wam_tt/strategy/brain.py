@@ -253,7 +253,10 @@ class Brain:
     def _choose(self, t: float, q: np.ndarray) -> HittingPlan | None:
         """The candidate hitting point of least cost along the predicted flight (None if none is feasible)."""
         s = self.belief.strategy
-        candidates = [(plane_y, self._prediction_on(plane_y, t)[0]) for plane_y in self.hit_cost.candidates()]
+        planes = self.hit_cost.candidates()
+        # every candidate plane from one integration of the predicted flight
+        crossings = self.tracker.predict_crossings(planes, until=t + self._lead)
+        candidates = [(plane_y, self._judge(pred, t)[0]) for plane_y, pred in zip(planes, crossings)]
         fresh = self.supervisor.stage == "await" and self.tracker.filter.n_updates < FRESH_TRACK_UPDATES
 
         def waits(spread: float, hit_time: float) -> bool:
@@ -297,7 +300,10 @@ class Brain:
         and whether the ball is predicted to cross there where it may not be hit (a second bounce before it, a
         volley, too low over the table)."""
         # a crossing later than the lead is not planned for: the prediction need not look further
-        pred = self.tracker.predict_crossing(plane_y, until=t + self._lead)
+        return self._judge(self.tracker.predict_crossing(plane_y, until=t + self._lead), t)
+
+    def _judge(self, pred: CrossingPrediction | None, t: float) -> tuple[_Prediction | None, bool]:
+        """`_prediction_on` for the predicted crossing `pred` of a plane."""
         if pred is None or pred.velocity[1] >= 0 or pred.time - t > self._lead:
             return None, False
         chosen = self.belief.strategy.hitting == "chosen"
