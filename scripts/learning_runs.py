@@ -48,8 +48,20 @@ def main() -> int:
         print(f"{k:>4} {s['heldout_trials']:>16} {s['heldout_return_rate_before']:>8.1%} "
               f"{s['heldout_return_rate_after']:>8.1%} {s['heldout_gain_points']:>+14.1f}")
     gains = [s["heldout_gain_points"] for s in summaries]
-    print(f"mean gain {np.mean(gains):+.1f} points (min {min(gains):+.1f}, max {max(gains):+.1f}); "
-          f"target: at least +10")
+    if all(s.get("gating") for s in summaries):
+        # the gating's target is over the nearest demonstration (and the best single strike:
+        # scripts/gating_comparison.py), not over its own initial soft choice
+        over = [s["heldout_gain_over_nearest_points"] for s in summaries]
+        for k, s in enumerate(summaries):
+            print(f"run {k}: nearest demonstration {s['heldout_return_rate_nearest']:.1%}, learned "
+                  f"{s['heldout_gain_over_nearest_points']:+.1f} points over it "
+                  f"({s['heldout_returned_only_learned_not_nearest']} returned only by the learned gating, "
+                  f"{s['heldout_returned_only_nearest_not_learned']} only by the nearest)")
+        print(f"mean gain over the nearest demonstration {np.mean(over):+.1f} points (min {min(over):+.1f}, "
+              f"max {max(over):+.1f}); target: at least +5")
+    else:
+        print(f"mean gain {np.mean(gains):+.1f} points (min {min(gains):+.1f}, max {max(gains):+.1f}); "
+              f"target: at least +10")
     _plot(args.out / "learning_curves.png", curves, summaries)
     print("wrote", args.out / "learning_curves.png")
     return 0
@@ -69,15 +81,21 @@ def _plot(path: Path, curves, summaries) -> None:
         line, = ax.plot(x, values.mean(axis=0), marker + "-",
                         label=f"{name} of the rollouts, mean of {len(curves)} runs")
         ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.15)
+    gating = all(s.get("gating") for s in summaries)
     before = np.mean([s["heldout_return_rate_before"] for s in summaries])
     after = np.mean([s["heldout_return_rate_after"] for s in summaries])
-    ax.plot([x[-1]], [before], "v", markersize=11, label=f"held out, imitation only: {before:.1%} (mean)")
+    ax.plot([x[-1]], [before], "v", markersize=11,
+            label=f"held out, {'initial gating' if gating else 'imitation only'}: {before:.1%} (mean)")
+    if gating:
+        nearest = np.mean([s["heldout_return_rate_nearest"] for s in summaries])
+        ax.plot([x[-1]], [nearest], "D", markersize=8, label=f"held out, nearest demonstration: {nearest:.1%} (mean)")
     ax.plot([x[-1]], [after], "^", markersize=11, label=f"held out, learned: {after:.1%} (mean)")
     ax.set_xlabel("rollouts")
     ax.set_ylim(0, 1.05)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title("PoWER on the strike primitive: runs averaged (band: min to max)")
+    what = "episodic NAC on the strike library's gating" if gating else "PoWER on the strike primitive"
+    ax.set_title(f"{what}: runs averaged (band: min to max)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
