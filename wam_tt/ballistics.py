@@ -475,17 +475,21 @@ def start_floats(state: list[float]) -> tuple[float, ...]:
     return _start(state[:3], state[3:6], state[6:])
 
 
+def _check_crossing(direction: int, max_time: float, dt: float) -> None:
+    _check_step(dt)
+    if direction not in (-1, 1):
+        raise ValueError(f"direction must be -1 or +1, got {direction!r}")
+    if not max_time >= 0:
+        raise ValueError(f"max_time must be non-negative, got {max_time!r}")
+
+
 def crossing_floats(start: tuple[float, ...], model: BallModel, plane_y: float, direction: int = -1,
                     max_time: float = 2.0, dt: float = DEFAULT_DT, bounce: bool = True
                     ) -> tuple[float, tuple[float, ...], tuple[float, ...], np.ndarray] | None:
     """`plane_crossing` from the 9 checked floats of a start state (`_start`, `start_floats`), as the kernel
     gives it: (time, state (6 floats), spin (3 floats), bounce rows (time, position, velocity before, velocity
     after)), or None; no arrays or `Bounce`s made (the ball filter predicts the crossings of many planes a frame)."""
-    _check_step(dt)
-    if direction not in (-1, 1):
-        raise ValueError(f"direction must be -1 or +1, got {direction!r}")
-    if not max_time >= 0:
-        raise ValueError(f"max_time must be non-negative, got {max_time!r}")
+    _check_crossing(direction, max_time, dt)
     found, t, s, w, rows = kernels.crossing(*start, float(plane_y), int(direction), float(max_time), float(dt),
                                             bool(bounce), _model_constants(model))
     return (t, s, w, rows) if found else None
@@ -496,11 +500,7 @@ def crossings_floats(start: tuple[float, ...], model: BallModel, planes: np.ndar
                      ) -> list[tuple[float, tuple[float, ...], tuple[float, ...], np.ndarray] | None]:
     """`crossing_floats` for several planes y = planes[k] from one integration of the flight, each plane's answer
     the same bit for bit as its own (the ball filter's choice of a hitting point asks for ~18 planes a frame)."""
-    _check_step(dt)
-    if direction not in (-1, 1):
-        raise ValueError(f"direction must be -1 or +1, got {direction!r}")
-    if not max_time >= 0:
-        raise ValueError(f"max_time must be non-negative, got {max_time!r}")
+    _check_crossing(direction, max_time, dt)
     found, times, states, spins, counts, rows = kernels.crossings(
         *start, np.asarray(planes, dtype=float), int(direction), float(max_time), float(dt), bool(bounce),
         _model_constants(model))

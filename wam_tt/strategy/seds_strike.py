@@ -363,11 +363,12 @@ class SedsStrike:
         # reference's path left plus how far the arm lags it along the field). Timed from the reference, a stroke
         # stalled 0.15 s before the hit left the arm 0.04 rad behind a reference that arrived on time
         lag = 0.0 if q_measured is None else float((x - np.asarray(q_measured, float)) @ direction)
-        self.speed = self._asked_speed(x, self.hit_time - t, lag)
+        asked = self._asked_speed(x, self.hit_time - t, lag)
         self._lateral *= math.exp(-dt / SPEED_FILTER)   # a start velocity off the field's direction dies out
         self._path_error *= math.exp(-dt / PATH_BLEND)
-        velocity = self._turn(self.speed * direction + self._lateral)
-        # the speed along the field that the reference has, for the timing law's next step
+        velocity = self._turn(asked * direction + self._lateral)
+        # the speed along the field that the reference has (the asked one, unless the turn held it back): the
+        # timing law's next step starts from it
         self.speed = max(float(velocity @ direction), 0.0)
         acceleration = (velocity - self._velocity) / dt
         self._velocity = velocity
