@@ -16,9 +16,9 @@ from wam_tt.package_data import CONFIGS_DIR
 from wam_tt.robot.ik import RacketIK
 from wam_tt.robot.model import RobotModel
 from wam_tt.strategy.hitting import HittingParams, HittingPlanner
-from wam_tt.strategy.hitting_point import HitCost
 from wam_tt.strategy.library import Strike
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
+from wam_tt.strategy.table_clearance import TableClearance
 
 DT = 0.002
 IDEAL = CONFIGS_DIR / "ideal.toml"
@@ -114,11 +114,11 @@ def test_a_serve_mispredicted_before_its_bounce_is_chosen_again_during_the_strik
 
 
 def test_the_blades_clearance_is_its_lowest_rim_point_over_the_table():
-    """`HitCost.clearance` against the blade drawn as points: its rim (radius) at both faces (thickness), in the
+    """`TableClearance.clearance` against the blade drawn as points: its rim (radius) at both faces (thickness), in the
     racket frame of each posture, the lowest over the table less the table's height."""
     cfg = config.Config()
     robot = RobotModel.from_config(cfg.robot, cfg.racket)
-    cost = HitCost(cfg.strategy, robot, None, cfg.table, cfg.racket)
+    table = TableClearance(robot, cfg.table, cfg.racket)
     rng = np.random.default_rng(3)
     rest = np.array(cfg.robot.rest_posture)
     postures = rest + rng.uniform(-0.8, 0.8, size=(40, rest.size))
@@ -134,8 +134,8 @@ def test_the_blades_clearance_is_its_lowest_rim_point_over_the_table():
                     abs(c[1]) < cfg.table.length / 2 + cfg.racket.radius)
     assert any(over) and not all(over)
     expected = min(z for z, o in zip(lowest, over) if o) - cfg.table.height
-    assert cost.clearance(postures) == pytest.approx(expected, abs=1e-6)
-    assert cost.clearance(postures[~np.array(over)]) == np.inf
+    assert table.clearance(postures) == pytest.approx(expected, abs=1e-6)
+    assert table.clearance(postures[~np.array(over)]) == np.inf
 
 
 #: real serves (on their table) whose strike, moved onto a hitting point over the table, swept the racket into the

@@ -109,6 +109,7 @@ def test_a_strike_from_rest_reaches_the_plan_smoothly_and_is_costed_as_made(part
     offset from its demonstrated start out smoothly, arrives at the plan's hitting state at the hit, and the
     hitting cost's feasibility check sees that stroke's peaks."""
     from wam_tt.strategy.hitting_point import HitCost
+    from wam_tt.strategy.table_clearance import TableClearance
 
     cfg, demo, robot, planner, rest = parts
     hit_time = cfg.strategy.strike_time + cfg.strategy.min_swing_back_time - 0.05   # too soon to swing back
@@ -124,7 +125,8 @@ def test_a_strike_from_rest_reaches_the_plan_smoothly_and_is_costed_as_made(part
     assert np.abs(np.diff(velocity, axis=0)).max() / DT <= cfg.strategy.max_swing_accel
     peak_speed = np.abs(velocity).max()
     peak_accel = max(np.abs(row[4]).max() for row in strike)
-    cost = HitCost(cfg.strategy, robot, _supervisor(cfg, demo, planner, rest), cfg.table, cfg.racket)
+    cost = HitCost(cfg.strategy, robot, _supervisor(cfg, demo, planner, rest),
+                   TableClearance(robot, cfg.table, cfg.racket))
     speed, accel, _ = cost.swing(plan, 0.0, rest, sup.offset_start(plan, clip=False)[0])
     assert speed == pytest.approx(peak_speed, rel=0.05) and accel == pytest.approx(peak_accel, rel=0.1)
 

@@ -334,6 +334,10 @@ class StrategyConfig:
                                        doc="follow through: the arm comes to rest this long after the hit [s]")
     freeze_before_hit: float = _spec(0.02, lo=0.0, hi=0.5,
                                      doc="no re-targeting of the strike this close to the hit [s]")
+    strike_clearance: float = _spec(0.03, lo=0.0, hi=0.5,
+                                    doc="a DMP strike whose blade would pass lower than this over the table's top "
+                                        "on its way to the ball is lifted there by a via offset that is gone by "
+                                        "the hit [m] (strategy.table_clearance; 0: never lifted)")
     max_start_speed: float = _spec(4.0, lo=0.0, lo_open=True,
                                    doc="fastest joint speed the swing back may hand over to the strike [rad/s]")
     min_swing_back_time: float = _spec(0.3, lo=0.0, hi=2.0,

@@ -30,6 +30,7 @@ from wam_tt.strategy.hitting_point import HitCost, StrikeSelector, time_after_bo
 from wam_tt.strategy.library import Strike
 from wam_tt.strategy.strike_primitive import StrikePrimitive
 from wam_tt.strategy.supervisor import Supervisor, SupervisorParams
+from wam_tt.strategy.table_clearance import TableClearance
 
 # one Pinocchio model per arm and racket, per process (building and checking one costs ~20 ms): every trial of
 # a batch worker shares it. Its Data is scratch space that each query fills before it reads it, and the trials of a
@@ -107,9 +108,11 @@ class Brain:
                          for k in self.strikes]
         self.planner = self.planners[0]
         dt = 1.0 / belief.robot.control_rate
+        table = TableClearance(self.robot, belief.table, belief.racket)
         self.supervisor = Supervisor(self.strikes, (self.planner.ik.lo, self.planner.ik.hi), self.rest, dt,
-                                     SupervisorParams.from_config(s), approach=belief.robot.range_margin)
-        self.hit_cost = HitCost(s, self.robot, self.supervisor, belief.table, belief.racket)
+                                     SupervisorParams.from_config(s), approach=belief.robot.range_margin,
+                                     table=table)
+        self.hit_cost = HitCost(s, self.robot, self.supervisor, table)
         self.controller = InverseDynamicsController(self.robot, np.array(belief.robot.kp),
                                                     np.array(belief.robot.kd),
                                                     friction_rate=belief.robot.friction_adaptation, dt=dt,

@@ -21,11 +21,13 @@ weighted by a `strategy.cost_*` key and each about 1 where the arm is at its lim
 - fallback: a shot that gave up the flight or the target it was asked for (the predicted landing is then
   elsewhere);
 - table: how far the strike's racket would dip below 1 cm over the table's top on its way to the ball
-  (`HitCost.clearance`, over TABLE_SCALE): the demonstrated stroke moved onto a hitting point over the table
-  can sweep its blade into the table (measured: 50 of 168 real serves lost had the racket strike the table
-  before the hit). A cost, not a veto: the stroke is predicted as planned, and the re-plans of the strike move it
-  (as a veto it turned away strokes that had passed clear, and returned no more serves). A point chosen again
-  during the strike, where the stroke is rehearsed as it will go on, is turned away if it would strike the table.
+  (`TableClearance.clearance`, over TABLE_SCALE), after the lift that the supervisor gives such a stroke
+  (`Supervisor.stroke`): the demonstrated stroke moved onto a hitting point over the table can sweep its blade
+  into the table (measured: 50 of 168 real serves lost had the racket strike the table before the hit), and the
+  lift cannot raise every stroke (not at its very start, nor within its last 0.1 s). A cost, not a veto: the
+  stroke is predicted as planned, and the re-plans of the strike move it (as a veto it turned away strokes that
+  had passed clear, and returned no more serves). A point chosen again during the strike, where the stroke is
+  rehearsed as it will go on, is turned away if it would strike the table.
 
 `StrikeSelector` gives each plan its strikes' shares: none for a library of one (the first strike), the nearest
 demonstration, or the gating's mixture (`strategy.selection`).
@@ -34,44 +36,36 @@ demonstration, or the gating's mixture (`strategy.selection`).
 from __future__ import annotations
 
 import copy
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from wam_tt.strategy.gating import Gating
 from wam_tt.strategy.library import Strike, augmented_state
+from wam_tt.strategy.supervisor import Stroke
 
 if TYPE_CHECKING:
-    from wam_tt.config import RacketConfig, StrategyConfig, TableConfig
+    from wam_tt.config import StrategyConfig
     from wam_tt.robot.model import RobotModel
     from wam_tt.strategy.hitting import HittingPlan
     from wam_tt.strategy.supervisor import Supervisor
+    from wam_tt.strategy.table_clearance import TableClearance
 
 RANGE_MARGIN = 0.3        # [rad] a joint this close to its range costs (1 at the range)
 QUINTIC_PEAK = 5.7735     # peak |q̈| of a rest-to-rest quintic over distance d and time T is 5.77 d / T²
 QUINTIC_SPEED = 1.875     # and its peak |q̇| 1.875 d / T
-STROKE_SAMPLES = 61       # a strike is checked at this many times (10 ms apart over 0.6 s)
 TABLE_CLEARANCE = 0.01    # [m] the racket's blade kept at least this far above the table's top on its strike
 TABLE_SCALE = 0.05        # [m] a blade this far below the clearance costs 1
 REHEARSAL_STEP = 0.01     # [s] a strike under way is looked ahead at this step for a point chosen again
 
 
-class Stroke(NamedTuple):
-    """A strike's desired joint motion at STROKE_SAMPLES times over its duration, (T, n) each."""
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-
-
 class HitCost:
-    def __init__(self, strategy: StrategyConfig, robot: RobotModel, supervisor: Supervisor, table: TableConfig,
-                 racket: RacketConfig):
-        """`table` and `racket`: the brain's belief of them (where the table's top is, how large the blade)."""
+    def __init__(self, strategy: StrategyConfig, robot: RobotModel, supervisor: Supervisor, table: TableClearance):
+        """`table`: the blade against the table, as the brain believes them."""
         self.s = strategy
         self.robot = robot
         self.supervisor = supervisor
         self.table = table
-        self.racket = racket
         self._scratch: list | None = None
         self.weights = {"time": strategy.cost_time, "range": strategy.cost_range, "speed": strategy.cost_speed,
                         "accel": strategy.cost_accel, "torque": strategy.cost_torque,
@@ -94,11 +88,11 @@ class HitCost:
             if swing_speed > s.max_swing_speed or accel > s.max_swing_accel:
                 return None
             dip = 0.0
-            if s.generator == "dmp" and self.near_table(plan):
+            if s.generator == "dmp" and self.table.near(plan.ball_pos):
                 # (the hitting DS's path is its field's, not the primitives': not costed here)
                 if stroke is None:
                     stroke = self.stroke(plan, sup.lead(plan), from_rest=False)
-                dip = max(0.0, TABLE_CLEARANCE - self.clearance(stroke.q))
+                dip = max(0.0, TABLE_CLEARANCE - self.table.clearance(stroke.q))
         else:
             # the strike is under way: its start is behind the arm, and the re-planned point only moves its goal
             # (a point chosen again is checked against the table by the brain: strike_clears_table)
@@ -143,54 +137,25 @@ class HitCost:
         return QUINTIC_SPEED * distance / swing_time, QUINTIC_PEAK * distance / swing_time**2, None
 
     def stroke(self, plan: HittingPlan, duration: float, from_rest: bool) -> Stroke:
-        """The strike the supervisor makes for `plan` over `duration`: its primitives' demonstrated stroke offset
-        to the plan, evaluated on copies of the primitives (the supervisor's own are running state); struck at
-        once from rest (no time to swing back), plus the quintic that fades the offset from rest out over most of
-        it (Supervisor._start_strike). A quintic from rest to the offset start over the time left, the estimate
-        of a swing back, misses the stroke's own speed on top of it."""
+        """The strike the supervisor makes for `plan` over `duration` (`Supervisor.stroke`), on copies of the
+        primitives (the supervisor's own are running state): struck at once from rest (no time to swing back),
+        or from its offset start at the end of a swing back (raised over the table where it is in or near it). A quintic from rest to the offset start over the
+        time left, the estimate of a swing back, misses the stroke's own speed on top of it."""
         sup = self.supervisor
         if self._scratch is None:
             self._scratch = [copy.deepcopy(k.primitive) for k in sup.strikes]
         duration = max(duration, sup.params.min_strike_time * 0.5)
-        times = np.linspace(0.0, duration, STROKE_SAMPLES)
-        q = np.zeros((STROKE_SAMPLES, sup.rest.size))
-        qd, qdd = np.zeros_like(q), np.zeros_like(q)
-        start, start_qd = np.zeros_like(sup.rest), np.zeros_like(sup.rest)
         primitives = [self._scratch[i] for i, _ in sup.mix_of(plan)]
-        for primitive, share in sup.configure_stroke(plan, duration, primitives):
-            y, yd, ydd = primitive.rollout(times)
-            q += share * y
-            qd += share * yd
-            qdd += share * ydd
-            start, start_qd = start + share * primitive.start, start_qd + share * primitive.start_velocity
-        if from_rest:
-            fade = sup.correction(0.0, duration, sup.rest - start, -start_qd).sample(times)
-            q, qd, qdd = q + fade[0], qd + fade[1], qdd + fade[2]
-        return Stroke(q, qd, qdd)
+        start = (sup.rest, np.zeros_like(sup.rest)) if from_rest else sup.raised_start(plan)
+        return sup.stroke(plan, 0.0, duration, primitives, start)[2]
 
     def strike_clears_table(self, plan: HittingPlan, t: float) -> bool:
         """Whether the strike under way, moved onto a point chosen again for it at t, keeps the racket above the
         table on its way (`Supervisor.rehearse`: the goal and duration follow the new point from where the
         stroke is, unlike a stroke planned from its start)."""
-        if self.s.generator != "dmp" or not self.near_table(plan):
+        if self.s.generator != "dmp" or not self.table.near(plan.ball_pos):
             return True
-        return self.clearance(self.supervisor.rehearse(plan, t, REHEARSAL_STEP)) >= TABLE_CLEARANCE
-
-    def near_table(self, plan: HittingPlan) -> bool:
-        """Whether the strike can come near the table's top: it swings forward (+y) up to the ball, so a hit
-        farther behind the table's end than a blade's width has its whole strike behind it."""
-        return plan.ball_pos[1] > -self.table.length / 2 - 2.0 * self.racket.radius
-
-    def clearance(self, postures: np.ndarray) -> float:
-        """The least height of the racket's blade (a disc of the racket's radius and thickness) above the table's
-        top over the postures where it is over the table (inf where it never is) [m]."""
-        centre, rotation = self.robot.racket_pose(postures)
-        normal_z = np.abs(rotation[:, 2, 2])
-        lowest = (centre[:, 2] - self.racket.radius * np.sqrt(np.maximum(0.0, 1.0 - normal_z ** 2))
-                  - 0.5 * self.racket.thickness * normal_z)
-        table, r = self.table, self.racket.radius
-        over = (np.abs(centre[:, 0]) < table.width / 2 + r) & (np.abs(centre[:, 1]) < table.length / 2 + r)
-        return float(np.min(lowest[over] - table.height)) if over.any() else np.inf
+        return self.table.clearance(self.supervisor.rehearse(plan, t, REHEARSAL_STEP)) >= TABLE_CLEARANCE
 
     def __call__(self, plan: HittingPlan, t: float, q_now: np.ndarray) -> float | None:
         """The plan's hitting cost; None for an infeasible one (`terms`)."""

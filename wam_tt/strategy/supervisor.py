@@ -14,7 +14,9 @@ await ──ball coming──▶ swing back ──strike start──▶ strike �
   The primitives start at their offset start (`Strike.start_offset` over the strike's duration), so that the
   stroke is the demonstrated one moved onto the plan; where the strike begins elsewhere (at once from rest, when
   a ball leaves no time to swing back, as every real serve does), the difference fades out by a quintic over
-  80 % of the stroke rather than by the primitive's spring at its start.
+  80 % of the stroke rather than by the primitive's spring at its start. A stroke that would pass its blade
+  lower than `strategy.strike_clearance` over the table's top is lifted there by a via offset that is gone by the
+  hit (strategy.table_clearance).
   With `strategy.generator = "seds"` the strike is the hitting dynamical system instead (strategy.seds_strike:
   the same goal filter and strike time, the swing back to the start of its demonstrated approach, where its
   timing law holds it until its path needs the time left), and it ends when the stroke passes the hitting
@@ -31,18 +33,21 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field, fields, replace
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
 from wam_tt.primitives.dmp import DMP
+from wam_tt.strategy import table_clearance
 from wam_tt.strategy.demonstration import Quintic, quintic_coefficients
 from wam_tt.strategy.hitting import HittingPlan
 from wam_tt.strategy.library import Strike
 from wam_tt.strategy.seds_strike import SedsLibrary, SedsStrike
+from wam_tt.strategy.table_clearance import Lift
 
 if TYPE_CHECKING:
     from wam_tt.config import StrategyConfig
+    from wam_tt.strategy.table_clearance import TableClearance
 
 STAGES = ("await", "swing_back", "strike", "follow_through", "return")
 #: a hitting DS that has not passed its target this long after the planned hit has missed the ball: follow
@@ -53,6 +58,15 @@ MIN_SHARE = 1e-3
 #: the difference between where a strike starts and its offset start fades out over this share of the strike:
 #: done before the hit even when a later plan brings the hit this much earlier
 CORRECTION_SHARE = 0.8
+#: a strike is predicted (its lift planned, its cost weighed) at this many times (10 ms apart over 0.6 s)
+STROKE_SAMPLES = 61
+
+
+class Stroke(NamedTuple):
+    """A strike's desired joint motion at STROKE_SAMPLES times over its duration, (T, n) each."""
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -71,6 +85,7 @@ class SupervisorParams:
     generator: str              # what drives the strike: "dmp" (Kober 2010) or "seds" (the hitting DS)
     max_swing_speed: float      # the MPI limit on joint speed outside the hit [rad/s] (the seds reference's cap)
     max_swing_accel: float      # the MPI limit on joint acceleration [rad/s²] (the seds reference's cap)
+    strike_clearance: float     # a DMP strike's blade is lifted to pass this high over the table's top [m] (0: off)
     #: weights per DoF of the strike primitive: its shape, not a tunable (a learned primitive file fixes it)
     n_weights: ClassVar[int] = 30
 
@@ -111,10 +126,13 @@ class SupervisorLog:
 
 class Supervisor:
     def __init__(self, strikes: list[Strike], limits: tuple[np.ndarray, np.ndarray], rest: np.ndarray,
-                 control_dt: float, params: SupervisorParams, approach: float = 0.0):
+                 control_dt: float, params: SupervisorParams, approach: float = 0.0,
+                 table: TableClearance | None = None):
         """`strikes`: the library (one or more); `limits`: the joints' soft range (lower, upper) [rad], which
-        the reference approaches smoothly over its last `approach` rad (0: held at its edge)."""
+        the reference approaches smoothly over its last `approach` rad (0: held at its edge); `table`: the
+        blade against the table as the brain believes it, which a strike is lifted over (None: never lifted)."""
         self.params = params
+        self.table = table
         self.strikes = list(strikes)
         self.rest = np.asarray(rest, dtype=float)
         self.q_min, self.q_max = limits
@@ -127,6 +145,10 @@ class Supervisor:
         self._spline: _Spline | None = None
         self._strike_start = 0.0
         self._correction: _Spline | None = None
+        self._lift = Lift()
+        # the lift runs on its own clock (time since the strike's start at rate 1), which runs faster only when a
+        # re-plan brings the hit so much earlier that the lift would not be gone `freeze_before_hit` before it
+        self._lift_clock, self._lift_rate, self._lift_rate_goal = 0.0, 1.0, 1.0
         self._zero = np.zeros(n)
         # the strikes (index, share) the current stroke is mixed from, fixed when the strike starts
         self._mix: list[tuple[int, float]] = [(0, 1.0)]
@@ -300,9 +322,30 @@ class Supervisor:
 
     def _back_state(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where the swing back must end for the strike to be the demonstrated one, offset to the plan
-        (`Strike.start_offset`, mixed over the plan's strikes)."""
-        q, qd = self.offset_start(plan, clip=True)
+        (`Strike.start_offset`, mixed over the plan's strikes); raised over the table where that start has the
+        blade in or near it (the strike's fade then takes the raise out, and its lift keeps the rest clear)."""
+        raised = self.raised_start(plan)
+        q, qd = raised if raised is not None else self.offset_start(plan, clip=True)
         return q, qd, self._zero
+
+    def raised_start(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray] | None:
+        """The strike's offset start (clipped to the range) raised until its blade is `strike_clearance` over the
+        table, with its velocity; None where it needs no raise."""
+        if not self._lifts(plan):
+            return None
+        q, qd = self.offset_start(plan, clip=True)
+        raised = self.table.raised(q, self.params.strike_clearance, self._soft_range())
+        return None if raised is q else (raised, qd)
+
+    def _lifts(self, plan: HittingPlan) -> bool:
+        """Whether a DMP strike for this plan is kept over the table (it can come near it, and a clearance is
+        asked)."""
+        return (self.table is not None and self.params.strike_clearance > 0.0 and self._seds_library is None
+                and self.table.near(plan.ball_pos))
+
+    def _soft_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joints' range less the approach band, inside which the reference is not bent."""
+        return self.q_min + self.approach, self.q_max - self.approach
 
     def _adopt(self, plan: HittingPlan, t: float) -> None:
         """Take a new plan, unless the hit it replaces is too close to change course."""
@@ -325,16 +368,48 @@ class Supervisor:
             self._seds.start(t, q, qd, plan.q, plan.qd, plan.time)
             return
         duration = max(plan.time - t, self.params.min_strike_time * 0.5)
-        # each primitive runs its demonstrated stroke offset to the plan (Strike.start_offset over this duration),
-        # and the difference from where the arm is fades out by a quintic over most of the stroke: a primitive
-        # started away from its offset start takes the difference up at once, with its spring (measured on a
-        # strike from rest: 1.3 rad at 15 rad/s in the first 0.1 s, the wrist thrown past its limits)
-        start_q, start_qd = np.zeros_like(q), np.zeros_like(q)
-        for primitive, share in self.configure_stroke(plan, duration, [self.strikes[i].primitive for i, _ in
-                                                                         self._mix]):
+        primitives = [self.strikes[i].primitive for i, _ in self._mix]
+        self._correction, self._lift, _ = self.stroke(plan, t, duration, primitives, (q, qd))
+        self._lift_clock, self._lift_rate, self._lift_rate_goal = 0.0, 1.0, 1.0
+        for primitive in primitives:
             primitive.reset()
+
+    def stroke(self, plan: HittingPlan, t: float, duration: float, primitives: list[DMP],
+               start: tuple[np.ndarray, np.ndarray] | None) -> tuple[_Spline | None, Lift, Stroke]:
+        """The DMP strike for `plan` from t over `duration`, made with `primitives` (configured here: the strikes'
+        own when it starts, copies where it is predicted): each primitive runs its demonstrated stroke offset to
+        the plan (Strike.start_offset over this duration); the difference between where the arm is (`start`,
+        position and velocity; None: at the offset start) and that start fades out by a quintic over most of the
+        stroke (a primitive started away from its offset start takes the difference up at once, with its spring:
+        measured on a strike from rest, 1.3 rad at 15 rad/s in the first 0.1 s, the wrist thrown past its
+        limits); and where the stroke's blade comes lower over the table than `strategy.strike_clearance`, the
+        lift raises it (`TableClearance.lift`, its bumps gone `freeze_before_hit` before the hit, where the plan
+        is no longer followed either). Returns the fade (None without `start`), the lift (empty where none is
+        needed) and the stroke at STROKE_SAMPLES times."""
+        times = np.linspace(0.0, duration, STROKE_SAMPLES)
+        q = np.zeros((STROKE_SAMPLES, self.rest.size))
+        qd, qdd = np.zeros_like(q), np.zeros_like(q)
+        start_q, start_qd = np.zeros_like(self.rest), np.zeros_like(self.rest)
+        for primitive, share in self.configure_stroke(plan, duration, primitives):
+            y, yd, ydd = primitive.rollout(times)
+            q += share * y
+            qd += share * yd
+            qdd += share * ydd
             start_q, start_qd = start_q + share * primitive.start, start_qd + share * primitive.start_velocity
-        self._correction = self.correction(t, duration, q - start_q, qd - start_qd)
+        correction = None
+        if start is not None:
+            correction = self.correction(t, duration, start[0] - start_q, start[1] - start_qd)
+            fade = correction.sample(t + times)
+            q, qd, qdd = q + fade[0], qd + fade[1], qdd + fade[2]
+        lift = Lift(t)
+        if self._lifts(plan):
+            lift = self.table.lift(t, t + times, (q, qd, qdd), duration - table_clearance.GONE_BEFORE_HIT,
+                                   self.params.strike_clearance, self._soft_range(),
+                                   self.params.max_swing_speed, self.params.max_swing_accel)
+            if lift:
+                offset = lift.sample(t + times)
+                q, qd, qdd = q + offset[0], qd + offset[1], qdd + offset[2]
+        return correction, lift, Stroke(q, qd, qdd)
 
     def rehearse(self, plan: HittingPlan, t: float, dt: float) -> np.ndarray:
         """The desired joint postures of the DMP strike under way from t to the hit, were `plan` offered from t
@@ -391,6 +466,10 @@ class Supervisor:
         if self._retarget(t, plan):
             for primitive in primitives:
                 primitive.configure(duration=self.plan.time - self._strike_start)
+            if self._lift:
+                left = max(self._lift.ends) - self._lift_clock
+                available = self.plan.time - self.params.freeze_before_hit - t
+                self._lift_rate_goal = max(1.0, left / max(available, 1e-3))
         if self.plan.time - t > p.freeze_before_hit:
             for primitive in primitives:
                 primitive.configure(goal=self._goal, goal_velocity=self._goal_velocity)
@@ -404,6 +483,13 @@ class Supervisor:
                 y, yd, ydd = y + share * yi, yd + share * ydi, ydd + share * yddi
         e, ed, edd = self._correction(t)
         y, yd, ydd = y + e, yd + ed, ydd + edd
+        if self._lift:
+            # the rate follows its goal through the goal filter: a step in it would be a step in the velocity
+            self._lift_rate += min(self.dt / p.goal_filter_time, 1.0) * (self._lift_rate_goal - self._lift_rate)
+            e, ed, edd = self._lift(self._lift.t0 + self._lift_clock)
+            rate = self._lift_rate
+            y, yd, ydd = y + e, yd + rate * ed, ydd + rate * rate * edd
+            self._lift_clock += rate * self.dt
         # a stroke that takes up a large offset from rest on its way (no time to swing back) can bulge past a
         # range between its start and its goal, both of which are inside (measured: the G1's wrist pitch)
         y, yd, ydd = self._within_limits(y, yd, ydd)

@@ -1,0 +1,141 @@
+"""The lift that keeps a strike's blade over the table (strategy.table_clearance), against ground truth: finite
+differences for the bumps and the height's gradient, the blade drawn as points (tests/test_strike_library), and
+the simulator's own contacts of the racket with the table in whole trials."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from wam_tt import config, episode
+from wam_tt.config import Config
+from wam_tt.package_data import CONFIGS_DIR
+from wam_tt.robot.model import RobotModel
+from wam_tt.strategy.table_clearance import GONE_BEFORE_HIT, MIN_FALL, Lift, TableClearance
+
+DT = 1e-4
+LIMITS = (np.full(7, -np.inf), np.full(7, np.inf))
+
+
+def _derivative(values: np.ndarray) -> np.ndarray:
+    return np.gradient(values, DT, axis=0)
+
+
+def test_a_lift_is_smooth_starts_and_ends_at_rest_and_peaks_as_asked():
+    """Two bumps: nothing (offset, velocity, acceleration) at t0 and from the end on, the asked amplitude at a
+    lone bump's peak, and velocity and acceleration the offset's derivatives (finite differences) throughout,
+    across each peak too."""
+    lift = Lift(t0=0.3)
+    lift.add(0.15, 0.4, [0.2, -0.1, 0.0])
+    lift.add(0.3, 0.4, [0.0, 0.05, 0.1])
+    times = 0.3 + np.arange(0.0, 0.5, DT)
+    q, qd, qdd = lift.sample(times)
+    for value in (q, qd, qdd):
+        assert np.allclose(value[0], 0.0, atol=1e-9)
+        assert np.allclose(value[times >= 0.7 - 1e-12], 0.0, atol=1e-9)
+    inner = slice(2, -2)
+    assert np.allclose(_derivative(q)[inner], qd[inner], atol=2e-3 * np.abs(qd).max())
+    assert np.allclose(_derivative(qd)[inner], qdd[inner], atol=2e-2 * np.abs(qdd).max())
+    lone = Lift(t0=0.0)
+    lone.add(0.15, 0.4, [0.2, -0.1, 0.0])
+    at_peak = lone(0.15)
+    assert np.allclose(at_peak[0], [0.2, -0.1, 0.0]) and np.allclose(at_peak[1], 0.0, atol=1e-12)
+    assert not Lift() and lone
+
+
+@pytest.fixture(scope="module")
+def table():
+    cfg = Config()
+    return TableClearance(RobotModel.from_config(cfg.robot, cfg.racket), cfg.table, cfg.racket), cfg
+
+
+def test_the_height_gradient_is_the_heights_derivative(table):
+    """`height_gradient` against central differences of `heights`, at postures whose blade is over the table."""
+    clearance, cfg = table
+    rng = np.random.default_rng(5)
+    rest = np.array(cfg.robot.rest_posture)
+    checked = 0
+    for q in rest + rng.uniform(-0.7, 0.7, size=(60, rest.size)):
+        if not np.isfinite(clearance.heights(q)[0]):
+            continue
+        eps = 1e-6
+        numeric = np.array([(clearance.heights(q + eps * e)[0] - clearance.heights(q - eps * e)[0]) / (2 * eps)
+                            for e in np.eye(rest.size)])
+        if not np.all(np.isfinite(numeric)):
+            continue   # at the table's edge: over it on one side only
+        assert np.allclose(clearance.height_gradient(q), numeric, atol=1e-5)
+        checked += 1
+    assert checked >= 10
+
+
+def test_a_stroke_into_the_table_is_lifted_clear_and_keeps_its_end(table):
+    """A straight joint-space stroke whose blade passes 10 cm into the table: lifted, every posture up to where
+    the lift must be gone is at least the asked clearance over the top (the lifted postures' own heights), the
+    stroke's last posture is untouched, and a stroke that is clear is not lifted at all."""
+    clearance, cfg = table
+    robot = clearance.robot
+    rest = np.array(cfg.robot.rest_posture)
+    # a racket posture over the table's end, then one that puts it 10 cm lower: a stroke through the two
+    low = rest.copy()
+    for _ in range(200):
+        h = clearance.heights(low)[0]
+        if np.isfinite(h) and abs(h + 0.10) < 1e-3:
+            break
+        centre, _ = robot.racket_pose(low)
+        if not np.isfinite(h):
+            step = np.array([0.0, -1.25, 0.0]) - centre       # toward the table's end, behind the net
+        else:
+            step = np.array([0.0, 0.0, -0.10 - h])
+        low = low + 0.3 * np.linalg.pinv(robot.racket_jacobian(low)[:3]) @ step
+    assert abs(clearance.heights(low)[0] + 0.10) < 1e-3
+    duration = 0.6
+    tau = np.linspace(0.0, duration, 61)
+    s = np.sin(np.pi * tau / duration) ** 2           # out to the low posture and back, at rest at both ends
+    stroke = rest + s[:, None] * (low - rest)
+    assert clearance.clearance(stroke) < -0.09
+    end = duration - GONE_BEFORE_HIT
+    at_rest = np.zeros_like(stroke)
+    lift = clearance.lift(0.0, tau, (stroke, at_rest, at_rest), end, 0.03, LIMITS, 10.0, 200.0)
+    assert lift
+    lifted = stroke + lift.sample(tau)[0]
+    heights = clearance.heights(lifted)
+    assert heights[tau <= end].min() >= 0.03 - 2e-3
+    assert np.allclose(lifted[-1], stroke[-1]) and np.allclose(lifted[0], stroke[0])
+    assert min(lift.ends) - max(lift.peaks) >= MIN_FALL - 1e-9
+    clear = rest + s[:, None] * 0.05
+    assert clearance.clearance(clear) > 0.03
+    assert not clearance.lift(0.0, tau, (clear, 0 * clear, 0 * clear), end, 0.03, LIMITS, 10.0, 200.0)
+
+
+#: rally balls (configs/real_balls.toml) struck at once from rest for a hit over the table, whose stroke swept the
+#: racket into the table's end before the hit when it was not lifted (measured on the simulator's contacts: the
+#: desired blade 9 and 14 cm into it; the first ball sent out, the second missed)
+RALLY_INTO_THE_TABLE = (643151210108794342, 5154769897726004787)
+
+
+def _racket_table_contacts(monkeypatch) -> list[float]:
+    contacts: list[float] = []
+    step = mujoco.mj_step
+
+    def step_and_watch(m, d, *args):
+        step(m, d, *args)
+        racket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "racket")
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+        if any({c.geom1, c.geom2} == {racket, table} for c in d.contact[:d.ncon]):
+            contacts.append(d.time)
+
+    monkeypatch.setattr(mujoco, "mj_step", step_and_watch)
+    return contacts
+
+
+@pytest.mark.parametrize("seed", RALLY_INTO_THE_TABLE)
+def test_a_strike_from_rest_over_the_table_is_lifted_over_its_end(monkeypatch, seed):
+    """Unlifted (strategy.strike_clearance = 0) the racket strikes the table before the hit; lifted, it does not,
+    and the ball is returned: the simulator's contacts of the racket with the table."""
+    contacts = _racket_table_contacts(monkeypatch)
+    path = CONFIGS_DIR / "real_balls.toml"
+    unlifted, _ = episode.run_trial(config.load(path, ["strategy.strike_clearance=0"]), "launcher", seed)
+    assert contacts and (unlifted.hit_time_s is None or contacts[0] < unlifted.hit_time_s)
+    contacts.clear()
+    lifted, _ = episode.run_trial(config.load(path), "launcher", seed)
+    assert lifted.hit and not any(t < lifted.hit_time_s for t in contacts), contacts[:1]
+    assert lifted.returned
