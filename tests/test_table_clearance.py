@@ -139,3 +139,81 @@ def test_a_strike_from_rest_over_the_table_is_lifted_over_its_end(monkeypatch, s
     lifted, _ = episode.run_trial(config.load(path), "launcher", seed)
     assert lifted.hit and not any(t < lifted.hit_time_s for t in contacts), contacts[:1]
     assert lifted.returned
+
+
+def test_a_posture_in_the_table_is_raised_to_the_clearance_and_a_clear_one_kept(table):
+    """`raised`: a posture whose blade is 5 cm into the table comes out with its blade at least the clearance over
+    the top (its own heights; by linearised steps, so up to a centimetre or two more), and only as far as the
+    limits it is given let it; a clear posture is returned as it is."""
+    clearance, cfg = table
+    robot = clearance.robot
+    q = np.array(cfg.robot.rest_posture)
+    for _ in range(200):
+        h = clearance.heights(q)[0]
+        if np.isfinite(h) and abs(h + 0.05) < 1e-3:
+            break
+        centre, _ = robot.racket_pose(q)
+        step = np.array([0.0, -1.25, 0.0]) - centre if not np.isfinite(h) else np.array([0.0, 0.0, -0.05 - h])
+        q = q + 0.3 * np.linalg.pinv(robot.racket_jacobian(q)[:3]) @ step
+    assert abs(clearance.heights(q)[0] + 0.05) < 1e-3
+    raised = clearance.raised(q, 0.03, LIMITS)
+    assert 0.03 - 1e-3 <= clearance.heights(raised)[0] <= 0.05
+    tight = (np.minimum(q, raised) - 1e-9, np.maximum(q, q + 0.5 * (raised - q)))
+    half = clearance.raised(q, 0.03, tight)
+    assert np.all(half <= tight[1] + 1e-9) and clearance.heights(half)[0] < 0.03 - 5e-3
+    rest = np.array(cfg.robot.rest_posture)
+    assert clearance.raised(rest, 0.03, LIMITS) is rest
+
+
+def _strike(brain, plan, until, later=None):
+    """The supervisor's reference from rest, `plan` offered from 0 (then `later` from 0.2 s if given)."""
+    sup, out, t = brain.supervisor, [], 0.0
+    while t < until:
+        offered = later if later is not None and t >= 0.2 else plan
+        q, _, _ = sup.desired(t, None, None, offered)
+        out.append((t, sup.stage, q.copy()))
+        t = round(t + sup.dt, 9)
+    return out
+
+
+def test_a_lifted_strike_from_rest_clears_the_table_and_is_gone_by_the_hit_even_an_earlier_one():
+    """A strike from rest (the short-ball demonstration) to a low ball over the table whose blade dips 5 cm into
+    the table unlifted: the brain's supervisor lifts it out of the table (its lowest point lies within 0.1 s of
+    where the lift must be gone, where a bump can raise it only partly: clear, not by the whole clearance), meets
+    the plan's posture at the hit, and when a re-plan brings the hit 0.15 s earlier the lift's clock
+    runs faster: gone by that hit too (a lift kept on the first hit's clock would still be up there)."""
+    from dataclasses import replace
+
+    from wam_tt import belief
+    from wam_tt.package_data import PACKAGE_DIR
+    from wam_tt.strategy import demonstration
+    from wam_tt.strategy.brain import Brain
+
+    demo = demonstration.load(PACKAGE_DIR / "models/demos/short.npz")
+    hit_time, ball, incoming = 0.55, np.array([-0.3, -1.1, 0.88]), np.array([0.0, -4.5, 1.0])
+
+    def brain_and_plan(cfg):
+        brain = Brain(belief.of(cfg), demo)
+        plan = brain.planner.plan(0.0, hit_time, ball, incoming, np.zeros(3), brain.rest)
+        assert plan is not None
+        return brain, plan
+
+    unlifted, plan = brain_and_plan(config.load(None, ["strategy.strike_clearance=0"]))
+    table = unlifted.supervisor.table
+    assert table.clearance(unlifted.hit_cost.stroke(plan, hit_time, from_rest=True).q) < -0.04
+    brain, plan = brain_and_plan(Config())
+    trace = _strike(brain, plan, hit_time + 0.01)
+    assert brain.supervisor._lift, "the strike was not lifted"
+    postures = np.array([q for t, stage, q in trace if stage == "strike" and t <= hit_time - GONE_BEFORE_HIT])
+    assert table.clearance(postures) >= -2e-3
+    _, _, q_hit = min(trace, key=lambda row: abs(row[0] - plan.time))
+    assert np.allclose(q_hit, plan.q, atol=5e-3)
+    earlier = replace(plan, time=hit_time - 0.15)
+    at_hit = []
+    for cfg in (config.load(None, ["strategy.strike_clearance=0"]), Config()):
+        brain, plan = brain_and_plan(cfg)
+        trace = _strike(brain, plan, earlier.time + 0.01, later=earlier)
+        at_hit.append(min(trace, key=lambda row: abs(row[0] - earlier.time))[2])
+    lift = brain.supervisor._lift
+    assert lift and np.abs(lift.sample(earlier.time)[0]).max() > 0.01     # on the first hit's clock: not yet gone
+    assert np.allclose(at_hit[1], at_hit[0], atol=1e-3)                    # on its own: gone, as unlifted
