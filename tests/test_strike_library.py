@@ -6,7 +6,6 @@ import json
 import subprocess
 import sys
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -144,20 +143,10 @@ def test_the_blades_clearance_is_its_lowest_rim_point_over_the_table():
 SERVES_INTO_THE_TABLE = (1412326431788319655, 2166971069779467371, 3760100592943725384, 7104230133245689087)
 
 
-def test_a_strike_through_the_table_is_not_chosen(monkeypatch):
+def test_a_strike_through_the_table_is_not_chosen(racket_table_contacts):
     """The simulator's contacts of the racket with the table, before the hit: none, and each serve returned."""
     cfg = config.load(CONFIGS_DIR / "real_table.toml")
-    contacts = []
-    step = mujoco.mj_step
-
-    def step_and_watch(m, d, *args):
-        step(m, d, *args)
-        racket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "racket")
-        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-        if any({c.geom1, c.geom2} == {racket, table} for c in d.contact[:d.ncon]):
-            contacts.append(d.time)
-
-    monkeypatch.setattr(mujoco, "mj_step", step_and_watch)
+    contacts = racket_table_contacts
     for seed in SERVES_INTO_THE_TABLE:
         contacts.clear()
         result, _ = episode.run_trial(cfg, "replay", seed)

@@ -2,7 +2,6 @@
 differences for the bumps and the height's gradient, the blade drawn as points (tests/test_strike_library), and
 the simulator's own contacts of the racket with the table in whole trials."""
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -112,26 +111,11 @@ def test_a_stroke_into_the_table_is_lifted_clear_and_keeps_its_end(table):
 RALLY_INTO_THE_TABLE = (643151210108794342, 5154769897726004787)
 
 
-def _racket_table_contacts(monkeypatch) -> list[float]:
-    contacts: list[float] = []
-    step = mujoco.mj_step
-
-    def step_and_watch(m, d, *args):
-        step(m, d, *args)
-        racket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "racket")
-        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-        if any({c.geom1, c.geom2} == {racket, table} for c in d.contact[:d.ncon]):
-            contacts.append(d.time)
-
-    monkeypatch.setattr(mujoco, "mj_step", step_and_watch)
-    return contacts
-
-
 @pytest.mark.parametrize("seed", RALLY_INTO_THE_TABLE)
-def test_a_strike_from_rest_over_the_table_is_lifted_over_its_end(monkeypatch, seed):
+def test_a_strike_from_rest_over_the_table_is_lifted_over_its_end(racket_table_contacts, seed):
     """Unlifted (strategy.strike_clearance = 0) the racket strikes the table before the hit; lifted, it does not,
     and the ball is returned: the simulator's contacts of the racket with the table."""
-    contacts = _racket_table_contacts(monkeypatch)
+    contacts = racket_table_contacts
     path = CONFIGS_DIR / "real_balls.toml"
     unlifted, _ = episode.run_trial(config.load(path, ["strategy.strike_clearance=0"]), "launcher", seed)
     assert contacts and (unlifted.hit_time_s is None or contacts[0] < unlifted.hit_time_s)

@@ -139,8 +139,9 @@ class HitCost:
     def stroke(self, plan: HittingPlan, duration: float, from_rest: bool) -> Stroke:
         """The strike the supervisor makes for `plan` over `duration` (`Supervisor.stroke`), on copies of the
         primitives (the supervisor's own are running state): struck at once from rest (no time to swing back),
-        or from its offset start at the end of a swing back (raised over the table where it is in or near it). A quintic from rest to the offset start over the
-        time left, the estimate of a swing back, misses the stroke's own speed on top of it."""
+        or from its offset start at the end of a swing back (raised over the table where it is in or near it). A
+        quintic from rest to the offset start over the time left, the estimate of a swing back, misses the
+        stroke's own speed on top of it."""
         sup = self.supervisor
         if self._scratch is None:
             self._scratch = [copy.deepcopy(k.primitive) for k in sup.strikes]
