@@ -201,3 +201,14 @@ def test_a_lifted_strike_from_rest_clears_the_table_and_is_gone_by_the_hit_even_
     lift = brain.supervisor._lift
     assert lift and np.abs(lift.sample(earlier.time)[0]).max() > 0.01     # on the first hit's clock: not yet gone
     assert np.allclose(at_hit[1], at_hit[0], atol=1e-3)                    # on its own: gone, as unlifted
+
+
+def test_a_lift_at_one_time_is_its_sample_there():
+    """The supervisor's per-step call (plain floats) against `sample` (arrays), before, inside and after the
+    bumps."""
+    lift = Lift(t0=0.2)
+    lift.add(0.12, 0.35, [0.2, -0.1, 0.05])
+    lift.add(0.3, 0.35, [0.0, 0.05, 0.1])
+    for t in np.linspace(0.0, 0.7, 141):
+        for one, many in zip(lift(t), lift.sample(np.array([t]))):
+            assert np.allclose(one, many[0], atol=1e-12)

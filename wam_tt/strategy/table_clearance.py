@@ -55,6 +55,12 @@ def _smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
 
 
+def _smoothstep_float(s: float) -> tuple[float, float, float]:
+    """`_smoothstep` of one s in [0, 1]."""
+    s2 = s * s
+    return s2 * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s2 * (1.0 - s) ** 2, 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
+
+
 class Lift:
     """A sum of bumps added to a strike's joint reference from `t0` on: bump k rises from 0 at t0 to its full
     `amplitude` (rad per joint) at t0 + peak, and falls back to 0 at t0 + end, with zero velocity and acceleration
@@ -98,7 +104,25 @@ class Lift:
         return out[0], out[1], out[2]
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.sample(t)
+        """`sample` at one time, in plain floats per bump (the supervisor calls it at every control step of a
+        lifted strike, where `sample`'s arrays cost ten times as much)."""
+        tau = t - self.t0
+        n = self.amplitudes[0].size if self.amplitudes else 0
+        q, qd, qdd = np.zeros(n), np.zeros(n), np.zeros(n)
+        for peak, end, amplitude in zip(self.peaks, self.ends, self.amplitudes):
+            if not 0.0 < tau < end:
+                continue
+            if tau < peak:
+                b, db, ddb = _smoothstep_float(tau / peak)
+                share, rate, accel = b, db / peak, ddb / peak**2
+            else:
+                fall = end - peak
+                b, db, ddb = _smoothstep_float((tau - peak) / fall)
+                share, rate, accel = 1.0 - b, -db / fall, -ddb / fall**2
+            q += share * amplitude
+            qd += rate * amplitude
+            qdd += accel * amplitude
+        return q, qd, qdd
 
 
 class TableClearance:
