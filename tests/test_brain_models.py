@@ -35,7 +35,7 @@ STRATEGY_VALUES = {
     "strike_time": 0.46, "min_strike_time": 0.26, "follow_through_time": 0.27, "return_time": 1.04,
     "freeze_before_hit": 0.021, "goal_filter_time": 0.043, "max_start_speed": 4.2,
     "min_swing_back_time": 0.31, "min_reaim_time": 0.155, "generator": "seds", "max_swing_speed": 10.5,
-    "max_swing_accel": 190.0,
+    "max_swing_accel": 190.0, "strike_clearance": 0.027,
 }
 
 
