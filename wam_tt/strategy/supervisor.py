@@ -383,8 +383,8 @@ class Supervisor:
         stroke (a primitive started away from its offset start takes the difference up at once, with its spring:
         measured on a strike from rest, 1.3 rad at 15 rad/s in the first 0.1 s, the wrist thrown past its
         limits); and where the stroke's blade comes lower over the table than `strategy.strike_clearance`, the
-        lift raises it (`TableClearance.lift`, its bumps gone GONE_BEFORE_HIT before the hit). Returns the fade (None without `start`), the lift (empty where none is
-        needed) and the stroke at STROKE_SAMPLES times."""
+        lift raises it (`TableClearance.lift`, its bumps gone GONE_BEFORE_HIT before the hit). Returns the fade
+        (None without `start`), the lift (empty where none is needed) and the stroke at STROKE_SAMPLES times."""
         times = np.linspace(0.0, duration, STROKE_SAMPLES)
         q = np.zeros((STROKE_SAMPLES, self.rest.size))
         qd, qdd = np.zeros_like(q), np.zeros_like(q)

@@ -34,7 +34,9 @@ MIN_RISE = 0.1
 MIN_FALL = 0.1
 #: every bump has fallen to nothing this long before the hit [s]: the lift's fall asks accelerations that an arm
 #: whose inertia is known to 5-10 % tracks a few centimetres late, and this leaves the tracking time to settle
-GONE_BEFORE_HIT = 0.1
+#: (measured, paired on 500 rally balls and 200 serves: 0.1 s returned 356 and 169, 0.07 s 366 and 169, 0.05 s
+#: 366 and 169 with the serves' p95 desired acceleration 145, 155 and 170 rad/s²)
+GONE_BEFORE_HIT = 0.07
 #: the share of the speed and acceleration limits the lift alone may take: planned on the strike's first plan, it
 #: adds to a stroke that the re-plans move after it is planned (with no share of its own, lifts of 0.8 rad of the
 #: wrist at 9 rad/s took one serve in four past 10 rad/s)
