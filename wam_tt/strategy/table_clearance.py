@@ -8,11 +8,15 @@ table. Measured on 500 rally balls (`configs/real_balls.toml`): the racket struc
 `Lift` is what the supervisor adds to such a stroke: a joint-space via offset made of smooth bumps, each rising
 from nothing at the strike's start to its peak and falling to nothing before the hit, so that the hit itself (the
 posture, velocity and acceleration the plan asks there) is the primitive's alone. `TableClearance.lift` builds
-it: at the stroke's lowest point over the table it moves the joints along the least-norm direction that raises
-the blade's lowest point (the gradient of its height, from the racket's Jacobian), by as much as the blade is
-short of the clearance asked, and looks again, a few bumps at most. It is a via point in the sense of the
-movement-primitive literature (a coupling term added to the primitive's output), planned once when the strike
-starts and again wherever the stroke is predicted (`HitCost`), not a reactive avoidance.
+it: at the stroke's lowest point over the table it moves the joints along the direction that raises the blade's
+lowest point for the least torque of the motors (`raising`: the gradient of its height, from the racket's
+Jacobian, in the metric of the mass matrix scaled by the torque limits), by as much as the blade is short of the
+clearance asked, within the joints' range and a share of the speed and acceleration limits, and looks again, a
+few bumps at most. The lift keeps its own clock, which the supervisor runs faster only when a re-plan brings the
+hit too early for it. It is a via point in the sense of the movement-primitive literature (a coupling term added to
+the primitive's output), planned once when the strike starts and again wherever the stroke is predicted
+(`HitCost`), not a reactive avoidance. Measured with it: the racket struck the table first on 30 of those 500, and
+22 more were returned (docs/strike_library.md).
 """
 
 from __future__ import annotations
