@@ -212,3 +212,19 @@ def test_a_lift_at_one_time_is_its_sample_there():
     for t in np.linspace(0.0, 0.7, 141):
         for one, many in zip(lift(t), lift.sample(np.array([t]))):
             assert np.allclose(one, many[0], atol=1e-12)
+
+
+def test_a_bump_is_scaled_to_the_largest_share_the_limits_allow():
+    """`_largest_scale` against a brute-force search over c in [0, 1]: the largest c with base + c added inside the
+    bounds wherever base is inside (elements already outside do not hold it back)."""
+    from wam_tt.strategy.table_clearance import _largest_scale
+
+    rng = np.random.default_rng(11)
+    grid = np.linspace(0.0, 1.0, 20001)
+    for _ in range(30):
+        base = rng.uniform(-1.2, 1.2, size=(8, 3))
+        added = rng.uniform(-2.0, 2.0, size=(8, 3))
+        inside = np.abs(base) <= 1.0
+        ok = [np.all(np.abs(base + c * added)[inside] <= 1.0) for c in grid]
+        expected = grid[np.flatnonzero(ok)].max() if ok[0] else 0.0
+        assert _largest_scale(base, added, -1.0, 1.0) == pytest.approx(expected, abs=1e-4)
