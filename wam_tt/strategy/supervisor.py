@@ -324,18 +324,23 @@ class Supervisor:
         """Where the swing back must end for the strike to be the demonstrated one, offset to the plan
         (`Strike.start_offset`, mixed over the plan's strikes); raised over the table where that start has the
         blade in or near it (the strike's fade then takes the raise out, and its lift keeps the rest clear)."""
-        raised = self.raised_start(plan)
-        q, qd = raised if raised is not None else self.offset_start(plan, clip=True)
+        q, qd, _ = self._start_raised(plan)
         return q, qd, self._zero
 
     def raised_start(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray] | None:
-        """The strike's offset start (clipped to the range) raised until its blade is `strike_clearance` over the
-        table, with its velocity; None where it needs no raise."""
-        if not self._lifts(plan):
-            return None
+        """The swing back's end (`_back_state`) where it is the offset start raised over the table, with its
+        velocity; None where it needs no raise."""
+        q, qd, raised = self._start_raised(plan)
+        return (q, qd) if raised else None
+
+    def _start_raised(self, plan: HittingPlan) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The offset start (clipped to the range) and its velocity, the posture raised until its blade is
+        `strike_clearance` over the table where it is lower; and whether it was."""
         q, qd = self.offset_start(plan, clip=True)
-        raised = self.table.raised(q, self.params.strike_clearance, self._soft_range())
-        return None if raised is q else (raised, qd)
+        if self._lifts(plan):
+            raised = self.table.raised(q, self.params.strike_clearance, self._soft_range())
+            return raised, qd, raised is not q
+        return q, qd, False
 
     def _lifts(self, plan: HittingPlan) -> bool:
         """Whether a DMP strike for this plan is kept over the table (it can come near it, and a clearance is

@@ -67,6 +67,17 @@ def _smoothstep_float(s: float) -> tuple[float, float, float]:
     return s2 * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s2 * (1.0 - s) ** 2, 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
 
 
+def _bump(peak: float, end: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A bump's share (0-1) and its first two time derivatives at times `tau` since its start: up from 0 at 0 to 1
+    at `peak`, down to 0 at `end`."""
+    rise, drise, ddrise = _smoothstep(tau / peak)
+    fall, dfall, ddfall = _smoothstep((tau - peak) / (end - peak))
+    before = tau < peak
+    return (np.where(before, rise, 1.0 - fall),
+            np.where(before, drise / peak, -dfall / (end - peak)),
+            np.where(before, ddrise / peak**2, -ddfall / (end - peak) ** 2))
+
+
 class Lift:
     """A sum of bumps added to a strike's joint reference from `t0` on: bump k rises from 0 at t0 to its full
     `amplitude` (rad per joint) at t0 + peak, and falls back to 0 at t0 + end, with zero velocity and acceleration
@@ -86,24 +97,14 @@ class Lift:
         self.ends.append(float(end))
         self.amplitudes.append(np.asarray(amplitude, float))
 
-    def profile(self, k: int, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Bump k's share (0-1) and its first two time derivatives at times `tau` since t0."""
-        peak, end = self.peaks[k], self.ends[k]
-        rise, drise, ddrise = _smoothstep(tau / peak)
-        fall, dfall, ddfall = _smoothstep((tau - peak) / (end - peak))
-        before = tau < peak
-        return (np.where(before, rise, 1.0 - fall),
-                np.where(before, drise / peak, -dfall / (end - peak)),
-                np.where(before, ddrise / peak**2, -ddfall / (end - peak) ** 2))
-
     def sample(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Offset, its velocity and acceleration at absolute `times`: (T, n) each (n,) for a scalar time."""
         times = np.asarray(times, float)
         tau = np.atleast_1d(times - self.t0)
         n = self.amplitudes[0].size if self.amplitudes else 0
         out = [np.zeros((tau.size, n)) for _ in range(3)]
-        for k, amplitude in enumerate(self.amplitudes):
-            for acc, share in zip(out, self.profile(k, tau)):
+        for peak, end, amplitude in zip(self.peaks, self.ends, self.amplitudes):
+            for acc, share in zip(out, _bump(peak, end, tau)):
                 acc += share[:, None] * amplitude
         if times.ndim == 0:
             return out[0][0], out[1][0], out[2][0]
@@ -206,39 +207,37 @@ class TableClearance:
         acceleration past `max_speed` [rad/s] or `max_accel` [rad/s²], is made smaller (its shortfall only
         partly made up: the hitting cost weighs what is left); empty where the stroke is clear or too short to
         lift."""
-        postures = stroke[0]
         lift = Lift(t0)
         tau = np.asarray(times, float) - t0
         if end < MIN_RISE + MIN_FALL:
             return lift
         liftable = tau <= end
+        bounds = (limits, (-max_speed, max_speed), (-max_accel, max_accel))
+        own = (LIFT_SHARE * max_speed, LIFT_SHARE * max_accel)
         for _ in range(MAX_BUMPS):
-            q = postures + lift.sample(times)[0] if lift else postures
+            offset = lift.sample(times) if lift else tuple(np.zeros_like(x) for x in stroke)
+            q = stroke[0] + offset[0]
             shortfall = np.where(liftable, clearance - self.heights(q), -np.inf)
             k = int(np.argmax(shortfall))
             if shortfall[k] <= 0.0:
                 break
             peak = float(np.clip(tau[k], MIN_RISE, end - MIN_FALL))
-            lift.add(peak, end, np.zeros(postures.shape[1]))
-            share = float(lift.profile(len(lift.amplitudes) - 1, np.array([tau[k]]))[0][0])
+            share = float(_bump(peak, end, tau[k:k + 1])[0][0])
             if share < 0.25:
                 # a shortfall at the stroke's very start or end: a bump cannot reach it without a jerk
-                lift.peaks.pop(), lift.ends.pop(), lift.amplitudes.pop()
                 liftable &= np.arange(tau.size) != k
                 continue
-            lift.amplitudes[-1] = self.raising(q[k], OVERLIFT * shortfall[k] / share)
-            lifted = lift.sample(times)
-            bump = [share[:, None] * lift.amplitudes[-1] for share in lift.profile(len(lift.amplitudes) - 1, tau)]
-            bounds = (limits, (-max_speed, max_speed), (-max_accel, max_accel))
-            scale = min(_largest_scale(x + offset - added, added, *bound)
-                        for x, offset, added, bound in zip(stroke, lifted, bump, bounds))
-            own = (LIFT_SHARE * max_speed, LIFT_SHARE * max_accel)
-            scale = min(scale, *(_largest_scale(offset - added, added, -limit, limit)
-                                 for offset, added, limit in zip(lifted[1:], bump[1:], own)))
+            amplitude = self.raising(q[k], OVERLIFT * shortfall[k] / share)
+            bump = [part[:, None] * amplitude for part in _bump(peak, end, tau)]
+            # the lift with this bump, as `sample` would sum it; the limits are checked on what it adds to the rest
+            lifted = [o + added for o, added in zip(offset, bump)]
+            scale = min(_largest_scale(x + o - added, added, *bound)
+                        for x, o, added, bound in zip(stroke, lifted, bump, bounds))
+            scale = min(scale, *(_largest_scale(o - added, added, -limit, limit)
+                                 for o, added, limit in zip(lifted[1:], bump[1:], own)))
             if scale <= 0.0:
-                lift.peaks.pop(), lift.ends.pop(), lift.amplitudes.pop()
                 break
-            lift.amplitudes[-1] = lift.amplitudes[-1] * scale
+            lift.add(peak, end, amplitude * scale)
         return lift
 
 
