@@ -4,6 +4,7 @@ the simulator's own contacts of the racket with the table in whole trials."""
 
 import numpy as np
 import pytest
+from test_supervisor import _run
 
 from wam_tt import config, episode
 from wam_tt.config import Config
@@ -149,17 +150,6 @@ def test_a_posture_in_the_table_is_raised_to_the_clearance_and_a_clear_one_kept(
     assert clearance.raised(rest, 0.03, LIMITS) is rest
 
 
-def _strike(brain, plan, until, later=None):
-    """The supervisor's reference from rest, `plan` offered from 0 (then `later` from 0.2 s if given)."""
-    sup, out, t = brain.supervisor, [], 0.0
-    while t < until:
-        offered = later if later is not None and t >= 0.2 else plan
-        q, _, _ = sup.desired(t, None, None, offered)
-        out.append((t, sup.stage, q.copy()))
-        t = round(t + sup.dt, 9)
-    return out
-
-
 def test_a_lifted_strike_from_rest_clears_the_table_and_is_gone_by_the_hit_even_an_earlier_one():
     """A strike from rest (the short-ball demonstration) to a low ball over the table whose blade dips 5 cm into
     the table unlifted: the brain's supervisor lifts it out of the table (its lowest point lies within 0.1 s of
@@ -186,17 +176,17 @@ def test_a_lifted_strike_from_rest_clears_the_table_and_is_gone_by_the_hit_even_
     table = unlifted.supervisor.table
     assert table.clearance(unlifted.hit_cost.stroke(plan, hit_time, from_rest=True).q) < -0.04
     brain, plan = brain_and_plan(Config())
-    trace = _strike(brain, plan, hit_time + 0.01)
+    trace = _run(brain.supervisor, [(0.0, plan)], hit_time + 0.01)
     assert brain.supervisor._lift, "the strike was not lifted"
-    postures = np.array([q for t, stage, q in trace if stage == "strike" and t <= hit_time - GONE_BEFORE_HIT])
+    postures = np.array([q for t, stage, q, _, _ in trace if stage == "strike" and t <= hit_time - GONE_BEFORE_HIT])
     assert table.clearance(postures) >= -2e-3
-    _, _, q_hit = min(trace, key=lambda row: abs(row[0] - plan.time))
+    q_hit = min(trace, key=lambda row: abs(row[0] - plan.time))[2]
     assert np.allclose(q_hit, plan.q, atol=5e-3)
     earlier = replace(plan, time=hit_time - 0.15)
     at_hit = []
     for cfg in (config.load(None, ["strategy.strike_clearance=0"]), Config()):
         brain, plan = brain_and_plan(cfg)
-        trace = _strike(brain, plan, earlier.time + 0.01, later=earlier)
+        trace = _run(brain.supervisor, [(0.0, plan), (0.2, earlier)], earlier.time + 0.01)
         at_hit.append(min(trace, key=lambda row: abs(row[0] - earlier.time))[2])
     lift = brain.supervisor._lift
     assert lift and np.abs(lift.sample(earlier.time)[0]).max() > 0.01     # on the first hit's clock: not yet gone
