@@ -24,7 +24,7 @@ weighted by a `strategy.cost_*` key and each about 1 where the arm is at its lim
   (`TableClearance.clearance`, over TABLE_SCALE), after the lift that the supervisor gives such a stroke
   (`Supervisor.stroke`): the demonstrated stroke moved onto a hitting point over the table can sweep its blade
   into the table (measured: 50 of 168 real serves lost had the racket strike the table before the hit), and the
-  lift cannot raise every stroke (not at its very start, nor within its last 0.07 s). A cost, not a veto: the
+  lift cannot raise every stroke (not at its very start, nor within its last 0.17 s). A cost, not a veto: the
   stroke is predicted as planned, and the re-plans of the strike move it (as a veto it turned away strokes that
   had passed clear, and returned no more serves). A point chosen again during the strike, where the stroke is
   rehearsed as it will go on, is turned away if it would strike the table.
