@@ -78,3 +78,25 @@ def test_no_plan_when_too_late_or_unreachable(planner):
     assert hp.plan(0.0, too_late, np.array([0.2, -2.0, 1.0]), np.array([0, -4.0, 1.0]), np.zeros(3), rest) is None
     hp.reset()
     assert hp.plan(0.0, 0.5, np.array([1.8, -2.0, 1.0]), np.array([0, -4.0, 1.0]), np.zeros(3), rest) is None
+
+
+def test_points_outside_the_reach_sphere_skip_the_ik(planner):
+    """A point the racket cannot reach from any posture is out of reach without an IK search (which would spend
+    its every iteration on it); one inside the sphere is still searched."""
+    cfg, _, hp, model = planner
+    rest = np.array(cfg.robot.rest_posture)
+    calls = []
+    solve = hp.ik.solve
+    hp.ik.solve = lambda *a, **k: calls.append(a) or solve(*a, **k)
+    try:
+        direction = np.array([0.6, -0.3, -0.2]) / np.linalg.norm([0.6, -0.3, -0.2])
+        far = model.reach_centre + (model.reach_radius + hp.contact_offset + 0.01) * direction
+        hp.reset()
+        assert hp.attempt(0.0, 0.5, far, np.array([0, -4.0, 1.0]), np.zeros(3), rest) == (None, "reach")
+        assert calls == []
+        hp.reset()
+        near = model.reach_centre + 0.8 * model.reach_radius * direction
+        hp.attempt(0.0, 0.5, near, np.array([0, -4.0, 1.0]), np.zeros(3), rest)
+        assert len(calls) == 1
+    finally:
+        del hp.ik.solve

@@ -144,6 +144,23 @@ def test_tool_pose_and_normal(default):
         assert np.linalg.norm(normal) == pytest.approx(1.0, abs=1e-12)
 
 
+def test_reach_sphere_holds_every_posture(default):
+    """No posture puts the racket centre (MuJoCo's site) outside `reach_radius` of the first joint's anchor, and
+    the bound is tight enough to be worth checking (the stretched arm comes within 5 % of it)."""
+    rm, m, d = default
+    racket = m.site(assets.RACKET_SITE).id
+    mujoco.mj_kinematics(m, d)
+    np.testing.assert_allclose(rm.reach_centre, d.xanchor[0], atol=1e-12)
+    rng = np.random.default_rng(7)
+    farthest = 0.0
+    for q in [np.zeros(m.nq), *rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1], (5000, m.nq))]:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        farthest = max(farthest, float(np.linalg.norm(d.site_xpos[racket] - d.xanchor[0])))
+    assert farthest <= rm.reach_radius
+    assert farthest >= 0.95 * rm.reach_radius
+
+
 def test_batches_equal_single_calls(default):
     rm, m, _ = default
     qs = np.stack([q for q, _, _ in samples(m, seed=4, n=5)])

@@ -109,6 +109,7 @@ class RobotModel:
         self._tool_frame = self._frame_id(tool_site)
 
         self._check_against(mj)
+        self.reach_centre, self.reach_radius = self._racket_reach()
 
     @classmethod
     def from_config(cls, robot: RobotConfig, racket: RacketConfig | None = None) -> RobotModel:
@@ -181,6 +182,27 @@ class RobotModel:
             if max(err_m, err_g) > _CHECK_TOL:
                 raise RuntimeError(f"Pinocchio model disagrees with MuJoCo (mass matrix {err_m:.1e}, "
                                    f"gravity {err_g:.1e} relative): check the MJCF export")
+
+    def _racket_reach(self) -> tuple[np.ndarray, float]:
+        """A sphere the racket centre never leaves, whatever the joint angles (limits aside): centred on the first
+        joint's origin, which a revolute joint does not move, with the chain's length from there to the racket
+        centre as radius (each revolute joint turns what follows it about its own origin, so no posture puts the
+        racket farther than the sum of the offsets between successive origins). Not the workspace, only a bound
+        on it: a target outside it needs no inverse kinematics to be found out of reach. Infinite for a chain
+        with a joint that is not revolute."""
+        frame = self.model.frames[self._racket_frame]
+        radius = float(np.linalg.norm(frame.placement.translation))
+        joint = frame.parentJoint
+        while self.model.parents[joint] != 0:
+            if not self.model.joints[joint].shortname().startswith("JointModelR"):
+                radius = np.inf
+            radius += float(np.linalg.norm(self.model.jointPlacements[joint].translation))
+            joint = self.model.parents[joint]
+        if not self.model.joints[joint].shortname().startswith("JointModelR"):
+            radius = np.inf
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, pin.neutral(self.model))
+        return data.oMi[joint].translation.copy(), radius
 
     # ---------------------------------------------------------------------------------------- properties
 
