@@ -2,6 +2,7 @@
 hitting point that is legal and better placed than the fixed plane, the configuration's checks."""
 
 import dataclasses
+import itertools
 import json
 import subprocess
 import sys
@@ -110,6 +111,45 @@ def test_a_serve_mispredicted_before_its_bounce_is_chosen_again_during_the_strik
     assert sum(r.extra["strike_rechoices"] >= 1 for r in results) >= 2
     assert all(r.prediction_error_m < 0.03 for r in results)
     assert sum(r.returned for r in results) >= 3
+
+
+def test_a_choice_to_wait_holds_for_the_replan_period_and_no_point_is_tried_again_at_once(monkeypatch):
+    """A fresh track's choice that found a feasible point but waits for a surer prediction is not made again
+    before `strategy.replan_period` (planning every candidate at each frame while waiting had cost 30 % of a
+    launcher trial's CPU); a choice that found no feasible point is tried again at the next frame, where a ball
+    at the edge of the reach may be feasible for a frame or two."""
+    from wam_tt.strategy import brain
+
+    calls = []
+    choose, plan_for = brain.Brain._choose, brain.Brain._plan_for
+
+    def counted_plan_for(self, *args):
+        plan = plan_for(self, *args)
+        calls[-1][2] += 1
+        calls[-1][3] += plan is not None
+        return plan
+
+    def logged_choose(self, t, q):
+        calls.append([t, None, 0, 0])
+        calls[-1][1] = choose(self, t, q)
+        return calls[-1][1]
+
+    monkeypatch.setattr(brain.Brain, "_choose", logged_choose)
+    monkeypatch.setattr(brain.Brain, "_plan_for", counted_plan_for)
+    cfg = config.load(CONFIGS_DIR / "real_balls.toml")
+    period = cfg.strategy.replan_period
+    after_wait, after_none = [], []
+    for seed in range(3):
+        calls.clear()
+        episode.run_trial(cfg, "launcher", seed)
+        for (t, plan, tried, feasible), (t_next, *_) in itertools.pairwise(calls):
+            if plan is None and feasible:
+                after_wait.append(t_next - t)
+            elif plan is None and tried:
+                after_none.append(t_next - t)
+    assert after_wait and after_none
+    assert min(after_wait) >= period - 1e-9
+    assert min(after_none) < period / 2
 
 
 def test_the_blades_clearance_is_its_lowest_rim_point_over_the_table():

@@ -125,6 +125,8 @@ class Brain:
         self._static_points: list[np.ndarray] = []
         self.peak_qdd_des = 0.0
         self._last_plan_time = -np.inf
+        # when the hitting-point choice last decided to wait for a surer prediction (`_choose`)
+        self._last_wait_time = -np.inf
         self._plan_spread = np.inf
         self._plane_y: float | None = None
         self._infeasible = 0
@@ -154,7 +156,11 @@ class Brain:
             if self.task.kind == "hanging":
                 new_plan = self._plan_static(t, q)
             else:
-                due = updated and t - self._last_plan_time >= self.belief.strategy.replan_period - 1e-9
+                # a plan, or a choice to wait for a surer prediction, holds for the re-plan period; a ball that
+                # found no feasible point is tried again at the next frame (feasibility can come and go frame by
+                # frame at the edge of the reach)
+                last = max(self._last_plan_time, self._last_wait_time)
+                due = updated and t - last >= self.belief.strategy.replan_period - 1e-9
                 new_plan = self._plan_rally(t, q) if due else None
             if new_plan is not None:
                 self.plan = new_plan
@@ -270,6 +276,8 @@ class Brain:
         if self.plan is None and all(p is None or waits(p.spread, p.crossing.time) for _, p in candidates):
             # whichever candidate won, the answer would be to wait: planning each is not needed (with a plan
             # kept, planning them also updates the spread it is kept by, so then they are planned)
+            if any(p is not None for _, p in candidates):
+                self._last_wait_time = t
             return None
         best: HittingPlan | None = None
         best_y = None
@@ -291,6 +299,7 @@ class Brain:
             if plan is not None and (best is None or plan.cost < best.cost):
                 best, best_y = plan, plane_y
         if best is not None and waits(best.spread, best.time):
+            self._last_wait_time = t
             return None
         if best is not None:
             self._plane_y = best_y
