@@ -132,34 +132,42 @@ def test_a_strike_from_rest_reaches_the_plan_smoothly_and_is_costed_as_made(part
 
 
 def test_a_reference_is_bent_smoothly_onto_the_soft_range_before_its_edge(parts):
-    """A reference that runs past a joint's soft range at 10 rad/s: with an approach band it is the unbent one
-    until the band, never reaches the edge, slows to a stop at it, and its velocity and acceleration are the
-    derivatives of its position (finite differences); without a band it is held at the edge."""
+    """A reference that runs past a joint's soft range at 10-11 rad/s: with an approach band it is the unbent one
+    until it comes within the band, here the distance it stops in at the arm's acceleration limit
+    (v² / (2 max_swing_accel), wider than the configured band), never reaches the edge, slows to a stop at it no
+    harder than about that limit, and its velocity and acceleration are the derivatives of its position (finite
+    differences, also where the unbent one slows down inside the band); without a band it is held at the edge."""
     cfg, demo, _robot, planner, rest = parts
     strikes = [Strike.imitate("strike 0", demo, SupervisorParams.n_weights)]
     band = 0.1
+    limit = cfg.strategy.max_swing_accel
     lo, hi = planner.ik.lo, planner.ik.hi
     bent = Supervisor(strikes, (lo, hi), rest, DT, SupervisorParams.from_config(cfg.strategy), approach=band)
     held = Supervisor(strikes, (lo, hi), rest, DT, SupervisorParams.from_config(cfg.strategy))
     h = 1e-5
-    times = np.arange(0.0, 0.12, h)
+    times = np.arange(0.0, 0.2, h)
     joint = 3
-    # joint 4 passes its upper edge at t = 0.05 s, 10 rad/s, slowing at 50 rad/s², and joint 1 its lower edge
+    # joint 4 passes its upper edge at t = 0.1 s, 10 rad/s, slowing at 50 rad/s², and joint 1 its lower edge
     path = np.zeros((times.size, rest.size)) + 0.5 * (lo + hi)
-    path[:, joint] = hi[joint] + 10.0 * (times - 0.05) - 25.0 * (times - 0.05) ** 2
-    path[:, 0] = lo[0] - 10.0 * (times - 0.05)
+    path[:, joint] = hi[joint] + 10.0 * (times - 0.1) - 25.0 * (times - 0.1) ** 2
+    path[:, 0] = lo[0] - 10.0 * (times - 0.1)
     velocity = np.zeros_like(path)
-    velocity[:, joint] = 10.0 - 50.0 * (times - 0.05)
+    velocity[:, joint] = 10.0 - 50.0 * (times - 0.1)
     velocity[:, 0] = -10.0
     accel = np.zeros_like(path)
     accel[:, joint] = -50.0
     q, qd, qdd = (np.array(x) for x in zip(*(bent._within_limits(*row) for row in zip(path, velocity, accel))))
     assert np.all(q <= hi) and np.all(q >= lo)
-    far = (path < hi - band) & (path > lo + band)
-    assert np.array_equal(q[far], path[far]) and np.array_equal(qd[far], velocity[far])
-    for j in (0, joint):
+    stop = np.maximum(band, velocity**2 / (2.0 * limit))
+    for j, room in ((0, path[:, 0] - lo[0]), (joint, hi[joint] - path[:, joint])):
+        entered = int(np.argmax(room < stop[:, j]))
+        assert room[entered] > band + 0.1   # the wider band: 0.25-0.32 rad
+        assert np.array_equal(q[:entered, j], path[:entered, j]) and np.array_equal(qd[:entered, j],
+                                                                                   velocity[:entered, j])
         assert np.allclose(np.gradient(q[:, j], h), qd[:, j], atol=1e-3)
         assert np.allclose(np.gradient(qd[:, j], h)[2:-2], qdd[2:-2, j], rtol=1e-3, atol=0.5)
-        assert abs(qd[-1, j]) < 0.05 * 10.0    # 0.07 s past the edge: nearly stopped, short of it
+        assert np.abs(np.gradient(np.gradient(q[:, j], h), h)[2:-2]).max() <= 2.0 * limit
+        assert abs(qd[-1, j]) < 0.05 * 10.0    # 0.1 s past the edge: nearly stopped, short of it
+    assert np.array_equal(q[:, 1], path[:, 1])
     hq, hqd, _ = held._within_limits(path[-1], velocity[-1], accel[-1])
     assert hq[joint] == hi[joint] and hqd[joint] == 0.0 and hq[0] == lo[0]

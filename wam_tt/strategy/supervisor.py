@@ -139,6 +139,9 @@ class Supervisor:
         self.approach = float(approach)
         self.dt = control_dt
         n = self.rest.size
+        # each joint's approach band onto its upper and lower edge (`_within_limits`), held while it is bent there
+        self._band_up, self._band_down = np.full(n, self.approach), np.full(n, self.approach)
+        self._bent_up, self._bent_down = np.zeros(n, bool), np.zeros(n, bool)
         self.log = SupervisorLog()
         self.stage = "await"
         self.plan: HittingPlan | None = None
@@ -289,19 +292,29 @@ class Supervisor:
         large offset can bulge past a joint's range: the reference is bent smoothly onto the soft range over its
         last `approach` rad (a tanh, with the velocity and acceleration that go with it), so that a joint arriving
         fast is slowed by the reference before the edge rather than stopped by it there (held at the edge, a 5 N m
-        wrist arriving at 7-11 rad/s ran 0.03 rad into its stop). Without an approach band: held at the edge."""
-        band = self.approach
-        if band <= 0.0:
+        wrist arriving at 7-11 rad/s ran 0.03 rad into its stop). The band is wider for a reference that comes
+        fast, v² / (2 `max_swing_accel`) at the speed it enters with, so that it is slowed over about the distance
+        the arm stops in at its acceleration limit (measured: a re-timed strike sent the 5 N m wrist pitch at
+        8-9 rad/s into a 0.02 rad band, its reference stopped within 20 ms, and it overshot by 0.06-0.08 rad);
+        the band is held while the joint is in it (a band that moved under a bent reference would move it without
+        a velocity to show for it). Without an approach band: held at the edge."""
+        if self.approach <= 0.0:
             out = (q < self.q_min) | (q > self.q_max)
             if out.any():
                 q = np.clip(q, self.q_min, self.q_max)
                 qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
             return q, qd, qdd
-        upper, lower = self.q_max - band, self.q_min + band
+        braking = 0.5 / self.params.max_swing_accel
+        band_up = np.where(self._bent_up, self._band_up, np.maximum(self.approach, braking * np.maximum(qd, 0.0) ** 2))
+        band_down = np.where(self._bent_down, self._band_down,
+                             np.maximum(self.approach, braking * np.minimum(qd, 0.0) ** 2))
+        upper, lower = self.q_max - band_up, self.q_min + band_down
         up, down = q > upper, q < lower
+        self._band_up, self._band_down, self._bent_up, self._bent_down = band_up, band_down, up, down
         if not (up.any() or down.any()):
             return q, qd, qdd
         bent = up | down
+        band = np.where(up, band_up, band_down)
         side = np.where(up, 1.0, -1.0)          # toward the edge the joint is bent onto
         knee = np.where(up, upper, lower)
         depth = np.tanh(np.where(bent, side * (q - knee) / band, 0.0))
