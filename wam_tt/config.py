@@ -134,9 +134,10 @@ class RobotConfig:
     range_margin: float = _spec(0.02, lo=0.0, hi=0.5,
                                 doc="the brain keeps its references this far inside the joints' ranges (hitting "
                                     "postures, strike starts, swing backs) [rad], and bends a reference smoothly onto "
-                                    "that soft range over as much again before it, so that a joint arriving fast is "
-                                    "slowed before the edge: a joint tracked less tightly overshoots its reference "
-                                    "by more")
+                                    "that soft range over as much again before it, or over the distance the arm "
+                                    "stops in at strategy.max_swing_accel where it comes faster, so that a joint "
+                                    "arriving fast is slowed before the edge: a joint tracked less tightly "
+                                    "overshoots its reference by more")
     # measured (20 launcher trials with the realistic joint friction): landing error 0.124, 0.030, 0.077, 0.137 m
     # at 2, 5, 10, 20 1/s, 0.466 m without. Off by default since the friction is identified per installation
     # (friction_identification): in the realistic world, first 300 real serves returned 76.0 % identified, 69.3 %
