@@ -191,18 +191,20 @@ class RobotModel:
         on it: a target outside it needs no inverse kinematics to be found out of reach. Infinite for a chain
         with a joint that is not revolute."""
         frame = self.model.frames[self._racket_frame]
-        radius = float(np.linalg.norm(frame.placement.translation))
+        chain = []   # the joints from the racket's back to the first
         joint = frame.parentJoint
-        while self.model.parents[joint] != 0:
-            if not self.model.joints[joint].shortname().startswith("JointModelR"):
-                radius = np.inf
-            radius += float(np.linalg.norm(self.model.jointPlacements[joint].translation))
+        while joint != 0:
+            chain.append(joint)
             joint = self.model.parents[joint]
-        if not self.model.joints[joint].shortname().startswith("JointModelR"):
-            radius = np.inf
-        data = self.model.createData()
-        pin.forwardKinematics(self.model, data, pin.neutral(self.model))
-        return data.oMi[joint].translation.copy(), radius
+        first = chain[-1]
+        # the first joint hangs from the world: its placement is its origin
+        centre = self.model.jointPlacements[first].translation.copy()
+        if not all(self.model.joints[j].shortname().startswith("JointModelR") for j in chain):
+            return centre, np.inf
+        radius = float(np.linalg.norm(frame.placement.translation))
+        for j in chain[:-1]:
+            radius += float(np.linalg.norm(self.model.jointPlacements[j].translation))
+        return centre, radius
 
     # ---------------------------------------------------------------------------------------- properties
 

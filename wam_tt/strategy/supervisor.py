@@ -362,7 +362,8 @@ class Supervisor:
                 and self.table.near(plan.ball_pos))
 
     def _soft_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """The joints' range less the approach band, inside which the reference is not bent."""
+        """The joints' range less the approach band at its narrowest, inside which a reference is not bent (one
+        that comes fast is bent from farther out: `_within_limits`)."""
         return self.q_min + self.approach, self.q_max - self.approach
 
     def _adopt(self, plan: HittingPlan, t: float) -> None:
