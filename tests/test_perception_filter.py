@@ -207,6 +207,65 @@ def test_racket_contact_uses_the_configured_blade_thickness(cfg, thickness):
         assert tracker.racket_contact(c.time, centre, normal, np.zeros(3), cfg.racket.radius) is touches, gap
 
 
+
+@pytest.mark.parametrize("period", [0.002, 0.01])
+def test_racket_beyond_skips_only_checks_that_cannot_touch(cfg, period):
+    """A blade swung through the ball's path: the checks the brain skips while the ball is far out of the
+    racket's reach (`racket_beyond`) change nothing. The skipping filter meets the ball at the same check as
+    one that checks every period, and leaves the same estimate; most checks are skipped. At 10 ms a check the
+    ball passes through the blade between two checks (it is seen crossing, not touching)."""
+    model = ballistics.from_config(cfg)
+    ball = Launcher(cfg.launcher).sample(3)
+    c = ballistics.plane_crossing(ball.pos, ball.vel, ball.spin, model, PLANE_Y)
+    _, pts = _points(model, ball, 0.0, c.time - 0.01, 0.002, np.random.default_rng(9))
+    every, skipping = (BallFilter(cfg.perception, model, cfg.racket.thickness / 2) for _ in range(2))
+    normal = np.array([0.0, 1.0, 0.3]) / np.linalg.norm([0.0, 1.0, 0.3])
+    racket_v = np.array([0.0, 2.0, 0.5])
+    # the reach: a sphere about the blade's path, which the blade never leaves
+    reach_centre, reach_radius = c.position - np.array([0.0, 0.6, 0.0]), 0.9
+    met, skipped, checks = {}, 0, 0
+    for k in range(round(0.8 / period)):
+        t = c.time - 0.7 + k * period
+        while pts and pts[0].time <= t:   # the frames delivered by now
+            every.update(pts[0])
+            skipping.update(pts.pop(0))
+        # held, then swung through the ball's crossing when the ball is there
+        centre = c.position + racket_v * max(t - c.time, -0.3)
+        assert np.linalg.norm(centre - reach_centre) < reach_radius
+        checks += 1
+        if every.racket_contact(t, centre, normal, racket_v, 0.076):
+            met.setdefault("every", k)
+        if skipping.racket_beyond(t, reach_centre, reach_radius):
+            skipped += 1
+        elif skipping.racket_contact(t, centre, normal, racket_v, 0.076):
+            met.setdefault("skipping", k)
+    assert "every" in met and met["skipping"] == met["every"]
+    assert np.array_equal(skipping.kf.x, every.kf.x) and np.array_equal(skipping.kf.P, every.kf.P)
+    assert skipped > checks / 3
+
+
+def test_beyond_is_a_bound_of_the_predicted_flight(cfg):
+    """`beyond` says a ball is farther than a distance only where the filter's own prediction (bounces on the
+    table included) puts it farther: random states about the table, up to 40 ms ahead."""
+    model = ballistics.from_config(cfg)
+    filt = BallFilter(cfg.perception, model, cfg.racket.thickness / 2)
+    rng = np.random.default_rng(4)
+    _, pts = _points(model, Launcher(cfg.launcher).sample(1), 0.0, 0.1, 0.001, rng)
+    for p in pts:
+        filt.update(p)
+    claimed = 0
+    for _ in range(2000):
+        # just over the table (a bounce within the look-ahead), fast, spinning
+        filt.kf.x[:, 0] = np.concatenate([rng.uniform([-0.7, -1.3, 0.78], [0.7, 1.3, 0.85]),
+                                          rng.uniform(-12.0, 12.0, 3), rng.uniform(-150.0, 150.0, 3)])
+        t = filt.time + rng.uniform(0.0, 0.04)
+        centre, distance = filt.position + rng.normal(0.0, 0.3, 3), rng.uniform(0.0, 0.3)
+        if filt.beyond(t, centre, distance):
+            claimed += 1
+            assert np.linalg.norm(filt.position_at(t) - centre) > distance
+    assert claimed > 200
+
+
 def test_crossing_prediction_covariance_is_consistent(cfg):
     """The predicted time spread is of the size of the actual error (within a factor of a few)."""
     model = ballistics.from_config(cfg)

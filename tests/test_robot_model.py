@@ -161,6 +161,31 @@ def test_reach_sphere_holds_every_posture(default):
     assert farthest >= 0.95 * rm.reach_radius
 
 
+
+def test_the_racket_moves_at_most_the_reach_radius_times_the_joint_motion(default):
+    """|c(q) - c(q')| <= reach_radius |q - q'|_1 for the racket centre c (MuJoCo's site), as the brain's racket
+    check relies on (`Brain._ball_far_from_racket`): from large posture changes to small ones; the largest
+    ratio seen within 10 % of the bound (1.14 against 1.198 m)."""
+    rm, m, d = default
+    racket = m.site(assets.RACKET_SITE).id
+    rng = np.random.default_rng(3)
+
+    def centre(q):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        return d.site_xpos[racket].copy()
+
+    worst = 0.0
+    for scale in (1.0, 0.1, 0.01):
+        for _ in range(1000):
+            q = rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1])
+            q2 = q + rng.normal(0.0, scale, m.nq) * (rng.random(m.nq) < 0.5)
+            moved = np.abs(q2 - q).sum()
+            if moved > 0:
+                worst = max(worst, float(np.linalg.norm(centre(q2) - centre(q))) / moved)
+    assert worst <= rm.reach_radius
+    assert worst >= 0.9 * rm.reach_radius
+
 def test_batches_equal_single_calls(default):
     rm, m, _ = default
     qs = np.stack([q for q, _, _ in samples(m, seed=4, n=5)])

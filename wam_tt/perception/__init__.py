@@ -49,3 +49,6 @@ class Tracker:
     def racket_contact(self, t: float, centre, normal, velocity, radius: float) -> bool:
         return self.filter.racket_contact(t, centre, normal, velocity, radius)
 
+    def racket_beyond(self, t: float, centre, slack: float) -> bool:
+        return self.filter.racket_beyond(t, centre, slack)
+

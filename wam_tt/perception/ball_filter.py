@@ -51,6 +51,10 @@ _H = np.hstack([np.eye(3), np.zeros((3, 6))])
 _I9 = np.eye(9)
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md); a little slack for the model
 _FRAME_STEP = 0.02  # [s] the longest RK4 step of the prediction from one frame to the next
+#: a ball farther than this [m] from the racket's centre is not checked against the racket (`racket_beyond`)
+RACKET_WATCH = 0.25
+#: the bound of how far the estimate moves between frames (`beyond`): its speed plus this [m/s], plus _BEYOND_SLACK
+_BEYOND_SPEED, _BEYOND_SLACK = 5.0, 0.01
 
 # Learning the table's friction from a tracked bounce (fit_friction, BallFilter._learn_bounce). A ball's friction on a table top is 0.1-0.3
 # (reference ball.md): the believed value is good to about ±0.1, and an estimate outside 0.03-0.6 is not a table.
@@ -541,6 +545,34 @@ class BallFilter:
         self.n_inits += 1
 
     # ------------------------------------------------------------------------------------------- racket
+
+    def beyond(self, t: float, centre, distance: float) -> bool:
+        """Whether the estimate is surely farther than `distance` from `centre` at time t, without predicting
+        it: its last position less the farthest it can have moved since, at its speed plus _BEYOND_SPEED (a bounce's
+        spin turned into speed, gravity) and _BEYOND_SLACK. False while not tracking, or for a t before the
+        estimate."""
+        if not self.tracking or t < self.time:
+            return False
+        x0, x1, x2, v0, v1, v2 = self.kf.x[:6, 0].tolist()
+        c0, c1, c2 = centre
+        reach = (math.sqrt(v0 * v0 + v1 * v1 + v2 * v2) + _BEYOND_SPEED) * (t - self.time) + _BEYOND_SLACK
+        gap = math.sqrt((x0 - c0) ** 2 + (x1 - c1) ** 2 + (x2 - c2) ** 2) - reach
+        return gap > distance
+
+    def racket_beyond(self, t: float, centre, slack: float) -> bool:
+        """Whether no racket check is needed at t: there is no estimate to check (`racket_contact` would answer
+        False at once, changing nothing), or it is surely more than RACKET_WATCH from the racket, whose centre is
+        within `slack` of `centre`. In the second case the blade side the last check saw is forgotten, which
+        changes no check's answer: from that far, the ball cannot be inside the blade's radius at the next check
+        (a control period later) and on its other side, so the next check sees a crossing only where it would see
+        a touch anyway (from 0.25 m, the side changes by at most 0.09 m a period at 30 m/s relative speed and
+        50 rad/s of the blade; it would have to change by 0.16 m)."""
+        if not self.tracking or t < self.time:
+            return True
+        if not self.beyond(t, centre, slack + RACKET_WATCH):
+            return False
+        self._last_racket_side = None
+        return True
 
     def racket_contact(self, t: float, centre, normal, velocity, radius: float) -> bool:
         """Check the brain's own racket (pose from its kinematics) against the estimate at time t.

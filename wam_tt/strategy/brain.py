@@ -9,6 +9,7 @@ the robot's `Belief` (wam_tt.belief) and its `Task`, never from the world's side
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -133,6 +134,8 @@ class Brain:
         #: how often the hitting point was given up and chosen again during the strike (a diagnostic)
         self.strike_rechoices = 0
         self._lead = s.strike_time + s.swing_back_time + 0.1
+        # the posture and racket centre of the last racket check (`_ball_far_from_racket`)
+        self._racket_seen: tuple[np.ndarray, tuple[float, float, float]] | None = None
 
     # ---------------------------------------------------------------------------------------------- one tick
     def tick(self, t: float, q: np.ndarray, qd: np.ndarray | None, frames: list[Frame], keep_log: bool = False
@@ -148,9 +151,10 @@ class Brain:
             else:
                 updated |= self.tracker.process(frame)
         stage = self.supervisor.stage
-        if stage in ("strike", "follow_through"):
+        if stage in ("strike", "follow_through") and not self._ball_far_from_racket(t, q):
             # the filter must know when the robot's own racket sends the ball back (from its kinematics)
             centre, rot, v_racket = self.robot.racket_pose_and_velocity(q, qd)
+            self._racket_seen = (q, tuple(centre.tolist()))
             self.tracker.racket_contact(t, centre, rot[:, 2], v_racket, self.belief.racket.radius)
         if stage in ("await", "swing_back", "strike"):
             if self.task.kind == "hanging":
@@ -180,6 +184,18 @@ class Brain:
             if self.plan is not (log.plans[-1][1] if log.plans else None):
                 self._log_plan(t)
         return tau
+
+    def _ball_far_from_racket(self, t: float, q: np.ndarray) -> bool:
+        """Whether the racket check can be skipped at t (`Tracker.racket_beyond`): the ball is surely far from
+        the racket, which is within reach_radius x |q - q_seen|_1 of its centre at the last check (turning
+        joint i by dq moves the racket centre along an arc of radius at most the chain's length past joint i,
+        and the reach radius is the whole chain's): most of a strike and its follow-through, the ball still far
+        or gone, without the racket's kinematics."""
+        seen = self._racket_seen
+        if seen is None:
+            return self.tracker.racket_beyond(t, (0.0, 0.0, 0.0), math.inf)
+        q_seen, centre = seen
+        return self.tracker.racket_beyond(t, centre, self.robot.reach_radius * float(np.abs(q - q_seen).sum()))
 
     def _process_logged(self, frame: Frame) -> bool:
         """`Tracker.process`, keeping what it computed from the frame (for the recorder)."""
