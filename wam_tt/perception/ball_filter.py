@@ -49,6 +49,9 @@ if TYPE_CHECKING:
 
 _H = np.hstack([np.eye(3), np.zeros((3, 6))])
 _I9 = np.eye(9)
+#: the flat indices of the process noise's entries (`_process_noise`): position, position-velocity (both
+#: triangles), velocity and spin variances
+_Q_ENTRIES = np.array([0, 10, 20, 3, 13, 23, 27, 37, 47, 30, 40, 50, 60, 70, 80])
 _SPIN_DRIFT = 1.0  # rad/s per sqrt(s): spin decay is ~0.5 %/s (docs/physics.md); a little slack for the model
 _FRAME_STEP = 0.02  # [s] the longest RK4 step of the prediction from one frame to the next
 #: a ball farther than this [m] from the racket's centre is not checked against the racket (`racket_beyond`)
@@ -380,14 +383,13 @@ class BallFilter:
             self._q_last = (dt, cached)
             return cached
         q = self.cfg.process_noise**2
-        # written out as one array (the stamps' jitter makes almost every dt new, so this runs most frames)
+        # its 15 non-zero entries written into zeros (the stamps' jitter makes almost every dt new, so this runs
+        # most frames)
         pp, pv, vv = q * dt**3 / 3, q * dt**2 / 2, q * dt
         ww = _SPIN_DRIFT**2 * dt if self.cfg.spin_prior > 0 else 0.0
-        out = np.array(((pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0, 0.0),
-                        (0.0, 0.0, pp, 0.0, 0.0, pv, 0.0, 0.0, 0.0), (pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0, 0.0),
-                        (0.0, pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, pv, 0.0, 0.0, vv, 0.0, 0.0, 0.0),
-                        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww, 0.0),
-                        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ww)))
+        out = np.zeros(81)
+        out[_Q_ENTRIES] = (pp, pp, pp, pv, pv, pv, pv, pv, pv, vv, vv, vv, ww, ww, ww)
+        out = out.reshape(9, 9)
         if len(self._q_cache) < 64:
             self._q_cache[key] = out
         return out
