@@ -49,3 +49,21 @@ def test_a_scalar_time_gives_single_rows_equal_to_the_batch(boundary):
         for got, rows in zip(single, batch):
             assert got.shape == (7,)
             np.testing.assert_array_equal(got, rows[i])
+
+
+def test_one_time_is_the_batch_row_bit_for_bit_compiled_or_not(boundary, python_then_compiled):
+    """`Quintic.at` (the supervisor's every control step, a kernel) against the batch evaluation, as Python and
+    compiled."""
+    duration, start, end = boundary
+    coef = quintic_coefficients(duration, start, end)
+    t = np.random.default_rng(2).uniform(0.0, duration, 200)
+    batch = eval_quintic(coef, t)
+
+    def at_each():
+        quintic = Quintic(coef)
+        return [quintic.at(float(ti)) for ti in t]
+
+    for form in python_then_compiled(at_each):
+        for i, single in enumerate(form):
+            for got, rows in zip(single, batch):
+                np.testing.assert_array_equal(got, rows[i])

@@ -171,3 +171,23 @@ def test_a_reference_is_bent_smoothly_onto_the_soft_range_before_its_edge(parts)
     assert np.array_equal(q[:, 1], path[:, 1])
     hq, hqd, _ = held._within_limits(path[-1], velocity[-1], accel[-1])
     assert hq[joint] == hi[joint] and hqd[joint] == 0.0 and hq[0] == lo[0]
+
+
+def test_the_approach_bands_are_the_same_compiled_or_not(python_then_compiled):
+    """`Supervisor._within_limits`'s band kernel as Python (numpy) and compiled, over references near and
+    inside the bands of both edges, fast and slow, a band held while bent."""
+    from wam_tt.strategy.supervisor import _approach_bands
+
+    rng = np.random.default_rng(11)
+    lo, hi = np.full(7, -1.5), np.full(7, 1.5)
+    cases = [(rng.uniform(-1.6, 1.6, 7), rng.normal(0.0, 6.0, 7), rng.random(7) < 0.3, rng.uniform(0.02, 0.2, 7),
+              rng.random(7) < 0.3, rng.uniform(0.02, 0.2, 7)) for _ in range(300)]
+
+    def bands():
+        return [_approach_bands(q, qd, bu, wu, bd, wd, 0.02, 0.5 / 200.0, lo, hi) for q, qd, bu, wu, bd, wd in cases]
+
+    python, compiled_form = python_then_compiled(bands)
+    assert any(out[-1] for out in python) and not all(out[-1] for out in python)
+    for a, b in zip(python, compiled_form):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wam_tt.compiled import jit
 from wam_tt.strategy import npz
 
 PHASES = ("swing_back", "strike", "follow_through", "return")
@@ -136,13 +137,14 @@ class Quintic:
     every control step, where seven numpy calls on 3-row arrays cost a third of twenty-odd on single rows). Each
     row does the very operations, in the very order, of its polynomial written out alone:
     pos = c0 + s(c1 + s(c2 + s(c3 + s(c4 + s c5)))), vel = c1 + s(2c2 + s(3c3 + s(4c4 + (5s) c5))),
-    acc = 2c2 + s(6c3 + s(12c4 + (20s) c5)).
+    acc = 2c2 + s(6c3 + s(12c4 + (20s) c5)). At one time (`at`, the control step's case) the recursion is a kernel
+    (`wam_tt.compiled`): the same operations on the same arrays.
     """
 
     def __init__(self, coef: np.ndarray):
         c0, c1, c2, c3, c4, c5 = np.asarray(coef, float)
         self._c0, self._c1, self._c5 = c0, c1, c5
-        self._innermost = np.array([1.0, 5.0, 20.0])   # s c5, (5s) c5, (20s) c5
+        self._innermost = np.array([[1.0], [5.0], [20.0]])   # s c5, (5s) c5, (20s) c5
         self._a4 = np.stack([c4, 4 * c4, 12 * c4])
         self._a3 = np.stack([c3, 3 * c3, 6 * c3])
         self._a2 = np.stack([c2, 2 * c2, 2 * c2])
@@ -150,6 +152,8 @@ class Quintic:
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity, acceleration at times t: (T, n) each (or (n,) for scalar t)."""
         s = np.asarray(t, float)[..., None]
+        if s.ndim == 1:
+            return self.at(float(t))
         rows = (3,) + (1,) * (s.ndim - 1) + self._c5.shape   # the stacked coefficients broadcast over T
         x = (self._innermost.reshape(rows[:-1] + (1,)) * s) * self._c5
         x = s * (self._a4.reshape(rows) + x)
@@ -159,6 +163,20 @@ class Quintic:
         vel = self._c1 + s * x[1]
         pos = self._c0 + s * (self._c1 + s * x[0])
         return pos, vel, acc
+
+    def at(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, acceleration at the one time s: (n,) each."""
+        return _quintic_at(s, self._c0, self._c1, self._a2, self._a3, self._a4, self._c5, self._innermost)
+
+
+@jit
+def _quintic_at(s, c0, c1, a2, a3, a4, c5, innermost):
+    """`Quintic.__call__` at one time s, on its stacked coefficients (a kernel: `wam_tt.compiled`)."""
+    x = (innermost * s) * c5
+    x = s * (a4 + x)
+    x = s * (a3 + x)
+    x = a2 + x
+    return c0 + s * (c1 + s * x[0]), c1 + s * x[1], x[2]
 
 
 def eval_quintic(coef: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

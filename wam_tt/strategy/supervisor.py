@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
+from wam_tt.compiled import jit
 from wam_tt.primitives.dmp import DMP
 from wam_tt.strategy import table_clearance
 from wam_tt.strategy.demonstration import Quintic, quintic_coefficients
@@ -100,6 +101,18 @@ class Stage:
     start: float
 
 
+@jit
+def _approach_bands(q, qd, bent_up, band_up, bent_down, band_down, approach, braking, q_min, q_max):
+    """`Supervisor._within_limits`'s approach bands (a joint bent onto an edge keeps its band; the others get
+    the wider of `approach` and braking v²) and their knees, which joints are in them, and whether any is (a
+    kernel: `wam_tt.compiled`)."""
+    band_up = np.where(bent_up, band_up, np.maximum(approach, braking * np.maximum(qd, 0.0) ** 2))
+    band_down = np.where(bent_down, band_down, np.maximum(approach, braking * np.minimum(qd, 0.0) ** 2))
+    upper, lower = q_max - band_up, q_min + band_down
+    up, down = q > upper, q < lower
+    return band_up, band_down, upper, lower, up, down, bool(up.any() or down.any())
+
+
 class _Spline:
     """A quintic between two joint states, evaluated at absolute time."""
 
@@ -108,7 +121,7 @@ class _Spline:
         self._quintic = Quintic(quintic_coefficients(self.duration, start, end))
 
     def __call__(self, t: float):
-        return self._quintic(min(max(t - self.t0, 0.0), self.duration))
+        return self._quintic.at(min(max(t - self.t0, 0.0), self.duration))
 
     def sample(self, times: np.ndarray):
         """Position, velocity and acceleration at many times at once: (T, n) each."""
@@ -304,14 +317,11 @@ class Supervisor:
                 q = np.clip(q, self.q_min, self.q_max)
                 qd, qdd = np.where(out, 0.0, qd), np.where(out, 0.0, qdd)
             return q, qd, qdd
-        braking = 0.5 / self.params.max_swing_accel
-        band_up = np.where(self._bent_up, self._band_up, np.maximum(self.approach, braking * np.maximum(qd, 0.0) ** 2))
-        band_down = np.where(self._bent_down, self._band_down,
-                             np.maximum(self.approach, braking * np.minimum(qd, 0.0) ** 2))
-        upper, lower = self.q_max - band_up, self.q_min + band_down
-        up, down = q > upper, q < lower
+        band_up, band_down, upper, lower, up, down, bends = _approach_bands(
+            q, qd, self._bent_up, self._band_up, self._bent_down, self._band_down, self.approach,
+            0.5 / self.params.max_swing_accel, self.q_min, self.q_max)
         self._band_up, self._band_down, self._bent_up, self._bent_down = band_up, band_down, up, down
-        if not (up.any() or down.any()):
+        if not bends:
             return q, qd, qdd
         bent = up | down
         band = np.where(up, band_up, band_down)
