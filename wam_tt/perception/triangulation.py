@@ -88,6 +88,8 @@ class Triangulator:
                        for r, t, f, c in zip(self._rot, self._t, self._f, self._c, strict=True)]
         self._lensed = any(c.k1 != 0.0 for c in self.cameras)
         self._calib_rows = np.array(self._calib)   # the same, a row per camera, for the compiled kernel
+        # each camera's lens as the kernel undistorts with it: focal length, principal point, k1
+        self._lens_rows = np.array([(c.focal, *c.centre, c.k1) for c in self.cameras], dtype=float)
 
     # ---------------------------------------------------------------------------------------------- core
 
@@ -197,13 +199,12 @@ class Triangulator:
     def _triangulate_compiled(self, detections: Sequence[Measurement]) -> tuple[int, Point3 | None]:
         """`triangulate` by the compiled kernel: (its status, the point or None)."""
         cams = [d.camera for d in detections]
+        cam_index = np.array(cams)
+        u, v = np.array([d.u for d in detections]), np.array([d.v for d in detections])
         if self._lensed:
-            pixels = [self.cameras[d.camera].undistort_pixel(d.u, d.v) for d in detections]
-        else:
-            pixels = [(d.u, d.v) for d in detections]
-        uv = np.array(pixels)
+            u, v = kernels.undistort(cam_index, u, v, self._lens_rows)
         status, x, mask, rms, (c00, c01, c02, c11, c12, c22) = kernels.triangulate(
-            np.array(cams), uv[:, 0], uv[:, 1], self._calib_rows, self.threshold, self.sigma**2)
+            cam_index, u, v, self._calib_rows, self.threshold, self.sigma**2)
         if status != kernels.POINT:
             return status, None
         used = tuple(int(c) for k, c in enumerate(cams) if mask >> k & 1)
