@@ -372,3 +372,28 @@ def test_weights_round_trip_and_rollout_accepts_a_start_after_zero():
 def test_invalid_arguments_raise_one_clear_value_error(make, name):
     with pytest.raises(ValueError, match=name):
         make()
+
+
+@pytest.mark.parametrize("amplitude", ["unit", "goal_minus_start"])
+def test_a_goal_moved_every_step_steps_as_a_wholly_refreshed_primitive(amplitude):
+    """The supervisor moves a strike's goal every control step: `configure(goal=...)` refreshes the forcing
+    term only where its scaling follows the goal (a = g - y0) or the duration changed, and the primitive steps
+    bit for bit as one whose whole configuration is folded in again after each change."""
+    import copy
+
+    rng = np.random.default_rng(6)
+    dmp = DMP(3, formulation="kober2010_safe", n_weights=20, amplitude=amplitude)
+    dmp.weights = rng.normal(0, 50, 60)
+    dmp.configure(start=[0.1, -0.2, 0.3], start_velocity=[0.5, 0.0, -1.0], goal=[1.0, 0.5, -0.5],
+                  goal_velocity=[1.0, -1.0, 0.0], duration=0.5)
+    whole = copy.deepcopy(dmp)
+    for k in range(200):
+        goal = np.array([1.0, 0.5, -0.5]) + 0.2 * np.sin(0.05 * k + np.arange(3))
+        change = {"goal": goal, "goal_velocity": [1.0, -1.0, 0.1 * k / 200]}
+        if k == 120:
+            change["duration"] = 0.45
+        dmp.configure(**change)
+        whole.configure(**change)
+        whole._refresh()
+        for got, want in zip(dmp.step(2e-3), whole.step(2e-3)):
+            np.testing.assert_array_equal(got, want)

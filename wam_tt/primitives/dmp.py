@@ -238,7 +238,9 @@ class DMP:
             self._gd = gd
         if duration is not None:
             self._tau = _positive(duration, "duration")
-        self._refresh()
+        # the forcing term's scaling a = g - y0 (+ offset) follows start and goal, unless it is the unit one
+        self._refresh(forcing=duration is not None
+                      or (self._amplitude_mode != "unit" and (start is not None or goal is not None)))
 
     @property
     def start(self) -> np.ndarray:
@@ -429,12 +431,15 @@ class DMP:
         return tuple(out)
 
     # ------------------------------------------------------------------------------------------- online use
-    def _refresh(self) -> None:
-        """Fold the configuration into the matrices `step` uses; marks the cached input stale."""
-        n = self.n_dofs
-        self._step_forcing = np.empty((self.n_weights, n + 1))
-        self._step_forcing[:, :n] = (self._W * (self._kappa * self.amplitude)[:, None]).T
-        self._step_forcing[:, n] = 1.0
+    def _refresh(self, forcing: bool = True) -> None:
+        """Fold the configuration into the matrices `step` uses (the forcing term's only if `forcing`: a caller
+        that changed neither the weights, the duration nor the forcing's scaling may keep it); marks the cached
+        input stale."""
+        if forcing:
+            n = self.n_dofs
+            self._step_forcing = np.empty((self.n_weights, n + 1))
+            self._step_forcing[:, :n] = (self._W * (self._kappa * self.amplitude)[:, None]).T
+            self._step_forcing[:, n] = 1.0
         self._step_spring = self._spring_coefficients()
         # the step table depends on (dt, duration) only and is keyed by them: a new goal keeps it
         if self._state is not None:
