@@ -44,6 +44,33 @@ def test_every_strike_records_its_ball_and_starts_from_rest(library):
         assert np.abs(d.qd).max() <= 10.0 and np.abs(d.qdd).max() <= 200.0     # MPI limits
 
 
+
+def test_each_imitation_is_its_own_primitive_and_the_fresh_one(library):
+    """A process imitates each demonstration once (`Strike.imitate` keeps it): every strike made from it gets a
+    primitive of its own, stepping one leaves the next strike's untouched, and each steps as a primitive imitated
+    afresh does."""
+    from wam_tt.primitives.dmp import DMP
+
+    _, demos = library
+    demo, n = demos[1], SupervisorParams.n_weights
+    first, second = Strike.imitate("a", demo, n), Strike.imitate("b", demo, n)
+    assert first.primitive is not second.primitive
+    strike = demo.segment("strike")
+    fresh = DMP(demo.q.shape[1], formulation="kober2010_safe", n_weights=n, amplitude="unit")
+    fresh.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike], demo.qdd[strike])
+    for _ in range(50):
+        first.primitive.step(DT)
+    third = Strike.imitate("c", demo, n)
+    for _ in range(50):
+        got, want = third.primitive.step(DT), fresh.step(DT)
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(second.primitive.weights, fresh.weights)
+    assert second.primitive.time == 0.0
+    learned = Strike.imitate("d", demo, n, weights=fresh.weights * 1.5)
+    np.testing.assert_array_equal(learned.primitive.weights, fresh.weights * 1.5)
+    np.testing.assert_array_equal(Strike.imitate("e", demo, n).primitive.weights, fresh.weights)
+
 def test_a_mixed_stroke_meets_the_plan_as_each_strike_does(library):
     cfg, demos = library
     robot = RobotModel.from_config(cfg.robot, cfg.racket)

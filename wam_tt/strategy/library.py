@@ -10,6 +10,7 @@ or how they are mixed, is the gating's choice (`strategy.gating`).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,29 @@ def augmented_state(ball_pos, ball_vel, after_bounce: float) -> np.ndarray:
     return np.concatenate([np.asarray(ball_pos, float), np.asarray(ball_vel, float), [after_bounce]]) / STATE_SCALE
 
 
+#: each demonstration's imitated strike primitive, by (id of the demonstration, number of weights), with the
+#: demonstration kept so that its id stays its own: a batch's trials imitate the same few demonstrations
+#: (8 of them ~4 ms a trial; a copy of each, 0.02 ms)
+_IMITATED: dict[tuple[int, int], tuple[Demonstration, DMP]] = {}
+_IMITATED_MAX = 64
+
+
+def _imitated(demo: Demonstration, n_weights: int) -> DMP:
+    """The demonstration's strike segment imitated by the acceleration-safe hitting primitive (once per process
+    and demonstration object; not to be stepped: `Strike.imitate` copies it)."""
+    key = (id(demo), n_weights)
+    found = _IMITATED.get(key)
+    if found is not None:
+        return found[1]
+    strike = demo.segment("strike")
+    dmp = DMP(demo.q.shape[1], formulation="kober2010_safe", n_weights=n_weights, amplitude="unit")
+    dmp.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike], demo.qdd[strike])
+    if len(_IMITATED) >= _IMITATED_MAX:
+        _IMITATED.clear()
+    _IMITATED[key] = (demo, dmp)
+    return dmp
+
+
 @dataclass
 class Strike:
     name: str
@@ -38,9 +62,7 @@ class Strike:
     @classmethod
     def imitate(cls, name: str, demo: Demonstration, n_weights: int, weights: np.ndarray | None = None) -> Strike:
         strike = demo.segment("strike")
-        n = demo.q.shape[1]
-        dmp = DMP(n, formulation="kober2010_safe", n_weights=n_weights, amplitude="unit")
-        dmp.imitate(demo.t[strike] - demo.t[strike.start], demo.q[strike], demo.qd[strike], demo.qdd[strike])
+        dmp = copy.deepcopy(_imitated(demo, n_weights))   # the primitive is running state: the strike's own
         if weights is not None:
             dmp.weights = weights
         return cls(name, demo, dmp, demo.q[strike.start], demo.q[strike.stop - 1], demo.qd[strike.stop - 1])
