@@ -375,6 +375,37 @@ def test_a_trial_that_raises_in_a_pool_worker_is_recorded_the_same(app, planted_
     assert trials_without_wall(pooled) == trials_without_wall(inline)
 
 
+
+def test_pool_workers_with_a_batch_ahead_compile_the_kernels_at_once(app, tmp_path, monkeypatch):
+    """A worker with at least COMPILE_FROM_TRIAL trials ahead switches the kernels on as it starts (not from its
+    COMPILE_FROM_TRIAL-th trial); one with fewer does not; the trials are the same either way."""
+    import multiprocessing
+
+    from wam_tt import compiled, episode
+
+    # fork: the workers are copies of this process, with the watched switch in them
+    monkeypatch.setattr(evaluation, "_mp_context", lambda: multiprocessing.get_context("fork"))
+    marks = tmp_path / "switched"
+    marks.mkdir()
+    switch = compiled.enable
+
+    def watched():
+        (marks / str(os.getpid())).touch()
+        return switch()
+
+    monkeypatch.setattr(compiled, "enable", watched)
+    monkeypatch.setattr(episode, "COMPILE_FROM_TRIAL", 3)
+    monkeypatch.setattr(episode, "_trials_started", 10**6)   # no worker reaches its 3rd trial by counting
+    runs = {}
+    for trials in (4, 6):   # 2 and 3 trials a worker
+        out = tmp_path / f"t{trials}"
+        result = run_eval(app, "--trials", str(trials), "--workers", "2", "--seed", "5", "--out", str(out), *SHORT)
+        assert result.exit_code == 0, result.output
+        runs[trials] = trials_without_wall(out), {p.name for p in marks.iterdir()}
+    assert runs[4][1] == set()
+    assert len(runs[6][1]) == 2 and str(os.getpid()) not in runs[6][1]
+    assert runs[6][0][:4] == runs[4][0]
+
 # ----------------------------------------------------------------------------------------------- one run per --out
 
 def test_a_second_run_on_a_busy_directory_is_turned_away(tmp_path):

@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from wam_tt import compiled, episode, installation
 from wam_tt import config as config_mod
-from wam_tt import episode, installation
 from wam_tt.config import Config, ConfigError
 from wam_tt.fileio import DirectoryBusy, DirectoryLock, atomic_write
 from wam_tt.strategy.gating import Gating
@@ -325,11 +325,13 @@ def chunk_size(n_items: int, workers: int, per_worker: int = 8, cap: int = 16) -
 _WORKER: tuple | None = None  # (cfg, scenario, states) of this pool worker, set once by the initializer
 
 
-def _pool_init(cfg: Config, scenario: str, states: tuple[BallState, ...] | None) -> None:
+def _pool_init(cfg: Config, scenario: str, states: tuple[BallState, ...] | None, compile_now: bool) -> None:
     # the parent handles Ctrl-C (terminates the pool, writes the summary); workers just stop when told
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     global _WORKER  # per-process state of a pool worker, set once
     _WORKER = (cfg, scenario, states)
+    if compile_now:
+        compiled.enable()
 
 
 def _pool_chunk(items: list[tuple[int, int]]) -> list[dict]:
@@ -377,8 +379,12 @@ class LocalBackend:
         # more processes than tasks would only cost memory (each worker holds the whole stack)
         processes = min(self.workers, len(items))
         size = chunk_size(len(items), processes)
+        # a worker with a batch's worth of trials ahead compiles the kernels at once (the same floats), not from
+        # its COMPILE_FROM_TRIAL-th trial: its first trials would run slower as Python
+        first = episode.COMPILE_FROM_TRIAL
+        compile_now = first is not None and len(items) >= processes * first
         pool = _mp_context().Pool(processes, initializer=_pool_init,
-                                  initargs=(spec.cfg, spec.scenario, spec.ball_states))
+                                  initargs=(spec.cfg, spec.scenario, spec.ball_states, compile_now))
         try:
             yield from pool.imap_unordered(_pool_chunk, _chunks(items, size))
             pool.close()
