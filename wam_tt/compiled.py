@@ -10,8 +10,9 @@ kernels call `hypot` below, Python's algorithm written out.
 Why a switch and not always compiled: importing numba and loading the compiled kernels costs a process about
 0.4 CPU-s (compiling them, the first time after a change, about 8 CPU-s), which pays for itself only over a batch
 of trials; `episode.run_trial` switches on from a process's `episode.COMPILE_FROM_TRIAL`th trial (eval workers,
-learning, benchmarks), so one trial or a short script runs as before. numba is optional: without it `enable`
-returns False and everything stays Python.
+learning, benchmarks), and an eval pool worker with at least that many trials ahead switches on as it starts
+(`evaluation.LocalBackend`), so one trial or a short script runs as before. numba is optional: without it
+`enable` returns False and everything stays Python.
 
 numba's disk cache is kept per kernel and checked against the kernel's own source file only: a kernel that calls
 one of another file (`hypot` here) keeps its cached machine code when only that other file changes. After changing
