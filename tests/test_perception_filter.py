@@ -246,7 +246,9 @@ def test_racket_beyond_skips_only_checks_that_cannot_touch(cfg, period):
 
 def test_beyond_is_a_bound_of_the_predicted_flight(cfg):
     """`beyond` says a ball is farther than a distance only where the filter's own prediction (bounces on the
-    table included) puts it farther: random states about the table, up to 40 ms ahead."""
+    table included) puts it farther: random states about the table, up to 40 ms ahead, each against a centre on
+    the line of its motion just inside the distance (never to be claimed: a bound too tight by gravity's or a
+    bounce's share would claim some) and one beyond it (claimed where the bound allows)."""
     model = ballistics.from_config(cfg)
     filt = BallFilter(cfg.perception, model, cfg.racket.thickness / 2)
     rng = np.random.default_rng(4)
@@ -259,10 +261,14 @@ def test_beyond_is_a_bound_of_the_predicted_flight(cfg):
         filt.kf.x[:, 0] = np.concatenate([rng.uniform([-0.7, -1.3, 0.78], [0.7, 1.3, 0.85]),
                                           rng.uniform(-12.0, 12.0, 3), rng.uniform(-150.0, 150.0, 3)])
         t = filt.time + rng.uniform(0.0, 0.04)
-        centre, distance = filt.position + rng.normal(0.0, 0.3, 3), rng.uniform(0.0, 0.3)
-        if filt.beyond(t, centre, distance):
-            claimed += 1
-            assert np.linalg.norm(filt.position_at(t) - centre) > distance
+        ahead = filt.position_at(t)
+        moved = ahead - filt.position
+        along = moved / max(np.linalg.norm(moved), 1e-12)
+        distance = rng.uniform(0.0, 0.3)
+        inside = ahead + (distance - rng.uniform(0.0, 0.01)) * along
+        assert not filt.beyond(t, inside, distance)
+        outside = ahead + (distance + rng.uniform(0.0, 0.5)) * along
+        claimed += filt.beyond(t, outside, distance)
     assert claimed > 200
 
 

@@ -28,8 +28,9 @@ def augmented_state(ball_pos, ball_vel, after_bounce: float) -> np.ndarray:
 
 
 #: each demonstration's imitated strike primitive, by (id of the demonstration, number of weights), with the
-#: demonstration kept so that its id stays its own: a batch's trials imitate the same few demonstrations
-#: (8 of them ~4 ms a trial; a copy of each, 0.02 ms)
+#: demonstration kept so that its id stays its own: a batch's trials imitate the same few demonstrations (8 of
+#: them ~4 ms a trial; a copy of each, 0.02 ms). Demonstrations are read-only here (episode.load_demonstration
+#: caches them too): one changed in place would keep its old imitation.
 _IMITATED: dict[tuple[int, int], tuple[Demonstration, DMP]] = {}
 _IMITATED_MAX = 64
 
