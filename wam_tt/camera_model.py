@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from wam_tt.compiled import hypot, jit
+
 if TYPE_CHECKING:
     from wam_tt.belief import PerceptionBelief
     from wam_tt.config import PerceptionConfig
@@ -33,13 +35,15 @@ def distort(x: float, y: float, k1: float) -> tuple[float, float]:
     return x * s, y * s
 
 
+@jit
 def undistort(xd: float, yd: float, k1: float) -> tuple[float, float]:
     """The pinhole normalised point whose distortion is (xd, yd): the exact inverse of `distort`.
 
     The distortion is radial, so only the radius needs solving: r + k1 r^3 = r_d, by Newton's method from r = r_d
     (the cubic is monotonic wherever 1 + 3 k1 r^2 > 0, i.e. over any sensible image). It converges to rounding in
-    four or five steps over the image; the loop stops when a step no longer changes r."""
-    rd = math.hypot(xd, yd)
+    four or five steps over the image; the loop stops when a step no longer changes r. A kernel
+    (`wam_tt.compiled`): the triangulation's compiled path undistorts with it."""
+    rd = hypot(xd, yd)
     if k1 == 0.0 or rd == 0.0:
         return xd, yd
     r = rd

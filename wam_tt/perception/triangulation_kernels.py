@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from wam_tt.camera_model import undistort as undistort_point
 from wam_tt.compiled import hypot, jit
 
 #: what `triangulate` found: no point; a point; a system the kernel does not solve (the Python path does)
@@ -21,8 +22,8 @@ NONE, POINT, FALLBACK = 0, 1, 2
 
 @jit
 def undistort(cams, u, v, lens):
-    """Each detection's pinhole pixel (`Camera.undistort_pixel` and `camera_model.undistort`, operation for
-    operation): lens a row per camera, (focal length, principal point u, v, k1). Returns new u, v arrays."""
+    """Each detection's pinhole pixel, as `Camera.undistort_pixel` makes it: lens a row per camera, (focal
+    length, principal point u, v, k1). Returns new u, v arrays."""
     n = len(cams)
     out_u, out_v = np.empty(n), np.empty(n)
     for i in range(n):
@@ -30,18 +31,7 @@ def undistort(cams, u, v, lens):
         if k1 == 0.0:
             out_u[i], out_v[i] = u[i], v[i]
             continue
-        xd, yd = (u[i] - cx) / focal, (v[i] - cy) / focal
-        x, y = xd, yd
-        rd = hypot(xd, yd)
-        if rd != 0.0:
-            r = rd
-            for _ in range(30):
-                step = (r + k1 * r * r * r - rd) / (1.0 + 3.0 * k1 * r * r)
-                r -= step
-                if abs(step) <= 1e-15 * rd:
-                    break
-            scale = r / rd
-            x, y = xd * scale, yd * scale
+        x, y = undistort_point((u[i] - cx) / focal, (v[i] - cy) / focal, k1)
         out_u[i], out_v[i] = focal * x + cx, focal * y + cy
     return out_u, out_v
 
