@@ -19,7 +19,7 @@ predictable from the ball, and no gating of the ball's state can gain much over 
 however it is learned. docs/strike_library.md reports a run.
 
 Each play's trials go to DIR/<name>/trials.jsonl (DIR defaults to out/strike_headroom), the figures to
-DIR/headroom.json.
+DIR/headroom.json and DIR/headroom.png (the return rates side by side).
 """
 
 from __future__ import annotations
@@ -84,6 +84,36 @@ def learned_choice(states: np.ndarray, returned: np.ndarray, k: int) -> float:
     return float(returned[np.arange(len(states)), choice].mean())
 
 
+def draw(figures: dict, singles: list[str], path: Path) -> None:
+    """The return rates as bars: each strike alone, the mixture, the nearest demonstration, the learned choices
+    and the per-ball best, the nearest demonstration's rate and the +5 points over it as lines."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rate = figures["return_rate"]
+    rows = ([(f"{name} alone", rate[name], "#8c8c8c") for name in sorted(singles, key=lambda n: rate[n])]
+            + [("initial mixture", rate["mixture"], "#4c72b0"), ("nearest demonstration", rate["nearest"], "#4c72b0")]
+            + [(f"learned choice, k = {k}", v, "#dd8452") for k, v in figures["learned_choice"].items()]
+            + [("per-ball best (oracle)", figures["per_ball_best"], "#55a868")])
+    fig = Figure(figsize=(7.0, 0.32 * len(rows) + 1.2))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    y = np.arange(len(rows))
+    bars = ax.barh(y, [100 * r for _, r, _ in rows], color=[c for _, _, c in rows])
+    ax.bar_label(bars, fmt="%.1f", padding=2, fontsize=8)
+    ax.set_yticks(y, [name for name, _, _ in rows], fontsize=8)
+    nearest = 100 * rate["nearest"]
+    ax.axvline(nearest, color="#4c72b0", lw=0.8, ls=":")
+    ax.axvline(nearest + 5, color="#c44e52", lw=0.8, ls="--", label="nearest + 5 points")
+    low = 100 * min(r for _, r, _ in rows)
+    ax.set_xlim(max(0.0, low - 10), min(100.0, 100 * figures["per_ball_best"] + 8))
+    ax.set_xlabel(f"returned [% of {figures['trials']} balls]")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("what choosing among the strikes can gain, on the same balls", fontsize=9)
+    fig.tight_layout()
+    evaluation.save_figure(fig, path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=CONFIGS_DIR / "real_balls.toml")
@@ -128,6 +158,7 @@ def main() -> None:
                                    sum(b["returned"] and not a["returned"] for a, b in zip(near, alone))],
     }
     atomic_write(args.out / "headroom.json", json.dumps(figures, indent=2) + "\n")
+    draw(figures, singles, args.out / "headroom.png")
     if args.json:
         print(json.dumps(figures))
         return

@@ -51,3 +51,11 @@ def test_k_beyond_the_balls_is_refused_in_one_line():
                          check=False, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "--k" in out.stderr
+
+
+def test_the_picture_is_drawn(tmp_path):
+    headroom = script("strike_headroom")
+    figures = {"trials": 10, "return_rate": {"a": 0.5, "b": 0.6, "nearest": 0.65, "mixture": 0.62},
+               "learned_choice": {"5": 0.63}, "per_ball_best": 0.8}
+    headroom.draw(figures, ["a", "b"], tmp_path / "headroom.png")
+    assert (tmp_path / "headroom.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
