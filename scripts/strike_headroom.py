@@ -19,7 +19,8 @@ predictable from the ball, and no gating of the ball's state can gain much over 
 however it is learned. docs/strike_library.md reports a run.
 
 Each play's trials go to DIR/<name>/trials.jsonl (DIR defaults to out/strike_headroom), the figures to
-DIR/headroom.json and DIR/headroom.png (the return rates side by side).
+DIR/headroom.json and DIR/headroom.png (the return rates side by side). Run again on the same DIR, each play
+continues where it stopped (as `wam-tt eval --resume`): finished plays are read, not played again.
 """
 
 from __future__ import annotations

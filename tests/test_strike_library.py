@@ -44,7 +44,6 @@ def test_every_strike_records_its_ball_and_starts_from_rest(library):
         assert np.abs(d.qd).max() <= 10.0 and np.abs(d.qdd).max() <= 200.0     # MPI limits
 
 
-
 def test_each_imitation_is_its_own_primitive_and_the_fresh_one(library):
     """A process imitates each demonstration once (`Strike.imitate` keeps it): every strike made from it gets a
     primitive of its own, stepping one leaves the next strike's untouched, and each steps as a primitive imitated
@@ -70,6 +69,7 @@ def test_each_imitation_is_its_own_primitive_and_the_fresh_one(library):
     learned = Strike.imitate("d", demo, n, weights=fresh.weights * 1.5)
     np.testing.assert_array_equal(learned.primitive.weights, fresh.weights * 1.5)
     np.testing.assert_array_equal(Strike.imitate("e", demo, n).primitive.weights, fresh.weights)
+
 
 def test_a_mixed_stroke_meets_the_plan_as_each_strike_does(library):
     cfg, demos = library
